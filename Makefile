@@ -1,0 +1,52 @@
+# pc_robust_ros: the two commands a newcomer needs are `make demo` and `make test`.
+# Both build ./.venv from PyPI when it is missing; reinstalling is quick when nothing changed.
+
+SHELL  := /bin/bash
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+PIP    := $(PY) -m pip --disable-pip-version-check --quiet
+
+# What `pip install .` depends on: a change to any of these reinstalls the package.
+SOURCES := setup.py package.xml $(wildcard resource/* scripts/* config/*.yaml launch/*.py \
+           core/*.py core/py.typed pc_robust_ros/*.py pc_robust_ros/py.typed)
+
+# The PyPI ROS wheels do not set up the ament index; point it at the venv.
+export AMENT_PREFIX_PATH := $(abspath $(VENV))
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export MPLBACKEND := Agg
+
+.PHONY: install test demo bench lint clean
+
+install: $(VENV)/.installed
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install --upgrade pip setuptools wheel
+
+# Third-party dependencies (ROS 2 Jazzy wheels included): only when setup.py changes.
+$(VENV)/.deps: setup.py | $(PY)
+	$(PIP) install ".[ros,test,dask]"
+	touch $@
+
+# The package itself, as a real (non-editable) install so that data_files land.
+$(VENV)/.installed: $(VENV)/.deps $(SOURCES)
+	$(PIP) install --no-deps --no-build-isolation --force-reinstall .
+	rm -rf build *.egg-info
+	touch $@
+
+test: install
+	@rc=0; $(VENV)/bin/pytest -q test || rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; rc=0; fi; exit $$rc
+
+demo: install
+	$(VENV)/bin/pc-robust demo
+
+bench: install
+	$(PY) bench/run.py
+
+lint: install
+	$(VENV)/bin/ruff check .
+
+clean:
+	rm -rf $(VENV) build *.egg-info runs out .pytest_cache .ruff_cache

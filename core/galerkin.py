@@ -1,0 +1,187 @@
+"""Galerkin projection of the uncertain model onto a polynomial-chaos basis.
+
+With ``Phi_n = Phi ⊗ I_n`` (paper, Section II-A) and an orthonormal basis,
+
+    Ā = E[Phi_n A(Δ) Phi_n^T] = I ⊗ A_0 + sum_k T_k ⊗ A_k,   T_k = E[Phi Phi^T g_k(Δ)],
+
+and B̄ likewise; Q̄ = I ⊗ Q and R̄ = I ⊗ R because E[Phi Phi^T] = I.
+
+When the T_k commute they share an orthonormal eigenbasis V, and the congruence
+``V ⊗ I`` turns Ā into blkdiag(A_0 + sum_k mu_kj A_k) while leaving I ⊗ Y,
+I ⊗ W, Q̄ and R̄ unchanged. The PC LMIs of Theorems 1-3 then split *exactly*
+into N + 1 small blocks, one per joint eigenvalue mu_j (the Gauss nodes, for
+affine dependence). See NUMERICS.md §1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .model import UncertainModel
+from .pc import PolynomialChaos
+
+__all__ = ['GalerkinModel', 'galerkin']
+
+FloatArray = NDArray[np.float64]
+
+# Relative size of a commutator below which the Galerkin matrices count as commuting.
+COMMUTE_TOL = 1e-10
+
+
+@dataclass(frozen=True)
+class GalerkinModel:
+    """The Galerkin-projected model: Ā, B̄, Q̄, R̄ and their structure.
+
+    Attributes
+    ----------
+    model, pc
+        The model and basis it was projected on.
+    T
+        One symmetric ``(N + 1) x (N + 1)`` matrix ``E[Phi Phi^T g_k]`` per term.
+    """
+
+    model: UncertainModel
+    pc: PolynomialChaos
+    T: tuple[FloatArray, ...]
+
+    @property
+    def terms(self) -> int:
+        """Return the number of basis terms ``N + 1``."""
+        return self.pc.size
+
+    @cached_property
+    def Abar(self) -> FloatArray:
+        """Return Ā, of size ``(N + 1) n``."""
+        s = self.model.structure
+        out = np.kron(np.eye(self.terms), s.A0)
+        for T, t in zip(self.T, s.terms, strict=True):
+            out += np.kron(T, t.A)
+        return out
+
+    @cached_property
+    def Bbar(self) -> FloatArray:
+        """Return B̄, of size ``(N + 1) n x (N + 1) m``."""
+        s = self.model.structure
+        out = np.kron(np.eye(self.terms), s.B0)
+        for T, t in zip(self.T, s.terms, strict=True):
+            out += np.kron(T, t.B)
+        return out
+
+    @cached_property
+    def Qbar(self) -> FloatArray:
+        """Return Q̄ = I ⊗ Q."""
+        return np.kron(np.eye(self.terms), self.model.Q)
+
+    @cached_property
+    def Rbar(self) -> FloatArray:
+        """Return R̄ = I ⊗ R."""
+        return np.kron(np.eye(self.terms), self.model.R)
+
+    @cached_property
+    def commutator(self) -> float:
+        """Return the largest relative commutator ``|T_i T_j - T_j T_i| / (|T_i| |T_j|)``."""
+        worst = 0.0
+        for i in range(len(self.T)):
+            for j in range(i + 1, len(self.T)):
+                a, b = self.T[i], self.T[j]
+                scale = max(np.linalg.norm(a, 2) * np.linalg.norm(b, 2), 1e-300)
+                worst = max(worst, float(np.linalg.norm(a @ b - b @ a, 2) / scale))
+        return worst
+
+    @property
+    def commuting(self) -> bool:
+        """Return True when the Galerkin matrices commute, so the LMI splits exactly."""
+        return self.commutator <= COMMUTE_TOL
+
+    @cached_property
+    def joint_eigenvalues(self) -> FloatArray | None:
+        """Return the joint eigenvalues ``mu``, shape ``(N + 1, r)``, or None.
+
+        Row j holds the value of every ``g_k`` in block j of the exact split.
+        None when the matrices do not commute (or cannot be diagonalised together).
+        """
+        if not self.commuting:
+            return None
+        r = len(self.T)
+        if r == 0:
+            return np.zeros((self.terms, 0))
+        # A generic combination has simple eigenvalues; its eigenvectors then
+        # diagonalise every T_k.
+        weights = 1.0 / (np.arange(r) + np.sqrt(2.0))
+        scales = [max(np.linalg.norm(T, 2), 1e-300) for T in self.T]
+        C = sum(w * T / s for w, T, s in zip(weights, self.T, scales, strict=True))
+        _, V = np.linalg.eigh(C)
+        mu = np.empty((self.terms, r))
+        for k, T in enumerate(self.T):
+            D = V.T @ T @ V
+            off = D - np.diag(np.diag(D))
+            if np.linalg.norm(off, 2) > 1e-8 * scales[k]:
+                return None
+            mu[:, k] = np.diag(D)
+        return mu
+
+    def block_matrices(self) -> tuple[FloatArray, FloatArray]:
+        """Return A and B of each block of the exact split (requires commuting T_k).
+
+        Returns
+        -------
+        A, B : numpy.ndarray
+            Shapes ``(N + 1, n, n)`` and ``(N + 1, n, m)``.
+        """
+        mu = self.joint_eigenvalues
+        if mu is None:
+            raise ValueError('the Galerkin matrices do not commute; the LMI does not split')
+        return self.model.structure.matrices(mu)
+
+    def block_nodes(self) -> FloatArray | None:
+        """Return the blocks as points in Δ (the Gauss nodes), when the model is affine."""
+        mu = self.joint_eigenvalues
+        s = self.model.structure
+        if mu is None or not s.affine:
+            return None
+        nodes = np.tile(self.model.mean_point(), (self.terms, 1))
+        for k, t in enumerate(s.terms):
+            nodes[:, t.exponents.index(1)] = mu[:, k]  # type: ignore[union-attr]
+        return nodes
+
+
+def galerkin(model: UncertainModel, pc: PolynomialChaos) -> GalerkinModel:
+    """Project a model onto a basis (exactly, for polynomial dependence).
+
+    Parameters
+    ----------
+    model
+        The uncertain model.
+    pc
+        An orthonormal basis for the model's parameters.
+
+    Returns
+    -------
+    GalerkinModel
+
+    Raises
+    ------
+    ValueError
+        If the basis does not match the model's densities.
+    """
+    if tuple(pc.densities) != model.densities:
+        raise ValueError('the basis densities do not match the model parameters')
+    terms = model.structure.terms
+    per_dim = [pc.order + 1] * model.d
+    for t in terms:
+        need = pc.exact_points(list(t.exponents) if t.exponents else [None] * model.d)
+        per_dim = [max(a, b) for a, b in zip(per_dim, need, strict=True)]
+    nodes, weights = pc.quadrature(per_dim)
+    phi = pc.evaluate(nodes)
+    Ts = []
+    for t in terms:
+        g = t.evaluate(nodes, model.names)
+        if not np.all(np.isfinite(g)):
+            raise ValueError(f'the term {t.label} is not finite at a quadrature node')
+        G = phi.T @ ((weights * g)[:, None] * phi)
+        Ts.append(0.5 * (G + G.T))
+    return GalerkinModel(model=model, pc=pc, T=tuple(Ts))

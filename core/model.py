@@ -1,0 +1,404 @@
+"""The uncertain linear model x' = A(Δ)x + B(Δ)u with random parameters Δ.
+
+A model holds the random parameters (a name and a density each), the entry
+expressions of A(Δ) and B(Δ), and the cost weights Q and R. Its
+:attr:`UncertainModel.structure` splits the dependence into
+
+    A(Δ) = A_0 + sum_k g_k(Δ) A_k,   B(Δ) = B_0 + sum_k g_k(Δ) B_k,
+
+where each ``g_k`` is a monomial of the parameters, or a non-polynomial entry
+expression. The model is *affine* when every ``g_k`` is a single parameter.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .densities import Density
+from .expr import Expr, ExpressionError, parse_expression
+
+__all__ = ['RandomParameter', 'DependenceTerm', 'Structure', 'UncertainModel', 'check_shape']
+
+FloatArray = NDArray[np.float64]
+
+
+def check_shape(M: Any, rows: int, cols: int, name: str) -> FloatArray:
+    """Return ``M`` as a finite float array of the given shape, or raise naming ``name``."""
+    try:
+        arr = np.asarray(M, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f'{name} must be a numeric {rows}x{cols} matrix: {exc}') from None
+    if arr.ndim == 1 and arr.size == rows * cols:
+        arr = arr.reshape(rows, cols)
+    if arr.ndim != 2 or arr.shape != (rows, cols):
+        got = 'x'.join(str(s) for s in arr.shape) or 'a scalar'
+        raise ValueError(f'{name} must be {rows}x{cols}, got {got}')
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f'{name} has entries that are not finite')
+    return arr
+
+
+@dataclass(frozen=True)
+class RandomParameter:
+    """One random parameter: a name usable in entry expressions, and its density."""
+
+    name: str
+    density: Density
+
+
+@dataclass(frozen=True)
+class DependenceTerm:
+    """One term ``g(Δ) (A_k, B_k)`` of the model's dependence on Δ.
+
+    Attributes
+    ----------
+    label
+        Human-readable form of ``g``, e.g. ``d`` or ``d1*d2**2``.
+    exponents
+        For a monomial, the exponent of each parameter; None otherwise.
+    expr
+        For a non-polynomial term, the entry expression that is ``g``.
+    A, B
+        The coefficient matrices.
+    """
+
+    label: str
+    exponents: tuple[int, ...] | None
+    expr: Expr | None
+    A: FloatArray
+    B: FloatArray
+
+    def evaluate(self, points: FloatArray, names: Sequence[str]) -> FloatArray:
+        """Evaluate ``g`` at points of shape ``(q, d)``."""
+        pts = np.asarray(points, dtype=float).reshape(-1, len(names))
+        if self.exponents is not None:
+            out = np.ones(pts.shape[0])
+            for k, e in enumerate(self.exponents):
+                if e:
+                    out = out * pts[:, k] ** e
+            return out
+        assert self.expr is not None
+        env = {n: pts[:, k] for k, n in enumerate(names)}
+        return np.broadcast_to(self.expr.evaluate(env), (pts.shape[0],)).astype(float)
+
+    def degrees(self) -> tuple[int, ...] | None:
+        """Return the per-parameter degree of ``g``, or None if not a polynomial."""
+        return self.exponents
+
+
+@dataclass(frozen=True)
+class Structure:
+    """The split ``A(Δ) = A_0 + sum_k g_k(Δ) A_k`` (and B likewise)."""
+
+    A0: FloatArray
+    B0: FloatArray
+    terms: tuple[DependenceTerm, ...]
+
+    @property
+    def affine(self) -> bool:
+        """Return True when every ``g_k`` is one parameter to the first power."""
+        return all(t.exponents is not None and sum(t.exponents) == 1 for t in self.terms)
+
+    @property
+    def polynomial(self) -> bool:
+        """Return True when every entry is a polynomial in Δ."""
+        return all(t.exponents is not None for t in self.terms)
+
+    def coefficients(self, points: FloatArray, names: Sequence[str]) -> FloatArray:
+        """Return ``g_k`` at each point: shape ``(q, r)`` for ``r`` terms."""
+        pts = np.asarray(points, dtype=float).reshape(-1, len(names))
+        if not self.terms:
+            return np.zeros((pts.shape[0], 0))
+        return np.column_stack([t.evaluate(pts, names) for t in self.terms])
+
+    def matrices(self, g: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Return A and B for coefficient rows ``g`` of shape ``(q, r)``.
+
+        Returns
+        -------
+        A, B : numpy.ndarray
+            Shapes ``(q, n, n)`` and ``(q, n, m)``.
+        """
+        g = np.asarray(g, dtype=float).reshape(-1, len(self.terms))
+        A = np.broadcast_to(self.A0, (g.shape[0], *self.A0.shape)).copy()
+        B = np.broadcast_to(self.B0, (g.shape[0], *self.B0.shape)).copy()
+        for k, t in enumerate(self.terms):
+            A += g[:, k, None, None] * t.A
+            B += g[:, k, None, None] * t.B
+        return A, B
+
+
+def _exponent_label(e: tuple[int, ...], names: Sequence[str]) -> str:
+    parts = []
+    for n, k in zip(names, e, strict=True):
+        if k == 1:
+            parts.append(n)
+        elif k > 1:
+            parts.append(f'{n}**{k}')
+    return '*'.join(parts)
+
+
+@dataclass(frozen=True)
+class UncertainModel:
+    """A linear model with random parameters, and the cost weights of Theorem 3.
+
+    Use :func:`pc_robust_ros.core.config.model_from_parameters` to build one
+    from a model file; the constructor takes already-parsed parts.
+
+    Attributes
+    ----------
+    parameters
+        The random parameters Δ_1..Δ_d (independent).
+    A, B
+        Entry expressions, n x n and n x m (tuples of rows).
+    Q, R
+        Cost weights: Q symmetric positive semidefinite, R positive definite.
+    states, inputs
+        Names of the states and inputs.
+    source
+        The flat model parameters the model was read from (for hashing and reports).
+    """
+
+    parameters: tuple[RandomParameter, ...]
+    A: tuple[tuple[Expr, ...], ...]
+    B: tuple[tuple[Expr, ...], ...]
+    Q: FloatArray
+    R: FloatArray
+    states: tuple[str, ...]
+    inputs: tuple[str, ...]
+    source: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        n, m = len(self.states), len(self.inputs)
+        if n < 1 or m < 1:
+            raise ValueError(f'model needs at least one state and one input, got n={n}, m={m}')
+        if len(self.A) != n or any(len(r) != n for r in self.A):
+            raise ValueError(f'model.A must be {n}x{n}')
+        if len(self.B) != n or any(len(r) != m for r in self.B):
+            raise ValueError(f'model.B must be {n}x{m}')
+        names = [p.name for p in self.parameters]
+        if not names:
+            raise ValueError('model.uncertainty.names must list at least one random parameter')
+        if len(set(names)) != len(names):
+            raise ValueError(f'model.uncertainty.names has duplicates: {names}')
+        Q = check_shape(self.Q, n, n, 'model.Q')
+        R = check_shape(self.R, m, m, 'model.R')
+        _check_weight(Q, 'model.Q', definite=False)
+        _check_weight(R, 'model.R', definite=True)
+        object.__setattr__(self, 'Q', Q)
+        object.__setattr__(self, 'R', R)
+
+    # -- sizes --------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Return the number of states."""
+        return len(self.states)
+
+    @property
+    def m(self) -> int:
+        """Return the number of inputs."""
+        return len(self.inputs)
+
+    @property
+    def d(self) -> int:
+        """Return the number of random parameters."""
+        return len(self.parameters)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Return the parameter names."""
+        return tuple(p.name for p in self.parameters)
+
+    @property
+    def densities(self) -> tuple[Density, ...]:
+        """Return the parameter densities."""
+        return tuple(p.density for p in self.parameters)
+
+    @property
+    def bounded(self) -> bool:
+        """Return True when every parameter has bounded support."""
+        return all(p.density.bounded for p in self.parameters)
+
+    # -- dependence ---------------------------------------------------------
+    @cached_property
+    def structure(self) -> Structure:
+        """Return the split of A(Δ), B(Δ) into constant and Δ-dependent terms."""
+        n, m, names = self.n, self.m, self.names
+        A0, B0 = np.zeros((n, n)), np.zeros((n, m))
+        terms: dict[Any, dict[str, Any]] = {}
+
+        def add(key: Any, label: str, exps: Any, expr: Any, mat: str, i: int, j: int,
+                c: float) -> None:
+            t = terms.setdefault(key, {'label': label, 'exps': exps, 'expr': expr,
+                                       'A': np.zeros((n, n)), 'B': np.zeros((n, m))})
+            t[mat][i, j] += c
+
+        for mat, rows, base in (('A', self.A, A0), ('B', self.B, B0)):
+            for i, row in enumerate(rows):
+                for j, e in enumerate(row):
+                    poly = e.polynomial(names)
+                    if poly is None:
+                        key = ('expr', str(e))
+                        add(key, str(e), None, e, mat, i, j, 1.0)
+                        continue
+                    for exps, c in poly.items():
+                        if sum(exps) == 0:
+                            base[i, j] += c
+                        else:
+                            add(('mono', exps), _exponent_label(exps, names), exps, None,
+                                mat, i, j, c)
+        # Monomials by degree, then non-polynomial terms; each group by label.
+        ordered = sorted(terms.values(), key=lambda t: (
+            t['exps'] is None, sum(t['exps']) if t['exps'] else 0, t['label']))
+        return Structure(
+            A0=A0, B0=B0,
+            terms=tuple(DependenceTerm(label=t['label'], exponents=t['exps'], expr=t['expr'],
+                                       A=t['A'], B=t['B']) for t in ordered),
+        )
+
+    @property
+    def affine(self) -> bool:
+        """Return True when A(Δ) and B(Δ) are affine in Δ."""
+        return self.structure.affine
+
+    def affine_entries(self) -> dict[str, NDArray[np.bool_]]:
+        """Return, per matrix, which entries are affine in Δ (constants included)."""
+        out = {}
+        for mat, rows in (('A', self.A), ('B', self.B)):
+            mask = np.zeros((len(rows), len(rows[0])), dtype=bool)
+            for i, row in enumerate(rows):
+                for j, e in enumerate(row):
+                    p = e.polynomial(self.names)
+                    mask[i, j] = p is not None and all(sum(k) <= 1 for k in p)
+            out[mat] = mask
+        return out
+
+    def matrices(self, points: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Return A(Δ) and B(Δ) at points of shape ``(q, d)``.
+
+        Returns
+        -------
+        A, B : numpy.ndarray
+            Shapes ``(q, n, n)`` and ``(q, n, m)``.
+
+        Raises
+        ------
+        ValueError
+            If an entry is not finite at one of the points.
+        """
+        pts = np.asarray(points, dtype=float).reshape(-1, self.d)
+        s = self.structure
+        A, B = s.matrices(s.coefficients(pts, self.names))
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+            bad = np.where(~np.isfinite(A).all(axis=(1, 2)) | ~np.isfinite(B).all(axis=(1, 2)))
+            raise ValueError(f'A(Δ) or B(Δ) is not finite at Δ = {pts[bad[0][0]].tolist()}')
+        return A, B
+
+    def mean_point(self) -> FloatArray:
+        """Return E[Δ], shape ``(d,)``."""
+        return np.array([p.density.mean() for p in self.parameters])
+
+    def nominal(self) -> tuple[FloatArray, FloatArray]:
+        """Return A and B at the mean of Δ."""
+        A, B = self.matrices(self.mean_point()[None, :])
+        return A[0], B[0]
+
+    # -- identity -------------------------------------------------------------
+    def to_parameters(self) -> dict[str, Any]:
+        """Return the flat ``model.*`` parameters that describe this model."""
+        if self.source:
+            return dict(self.source)
+        return {
+            'model.states': list(self.states),
+            'model.inputs': list(self.inputs),
+            'model.uncertainty.names': list(self.names),
+            'model.uncertainty.densities': [p.density.spec() for p in self.parameters],
+            'model.A': [str(e) for row in self.A for e in row],
+            'model.B': [str(e) for row in self.B for e in row],
+            'model.Q': self.Q.ravel().tolist(),
+            'model.R': self.R.ravel().tolist(),
+        }
+
+    @cached_property
+    def hash(self) -> str:
+        """Return a short, stable hash of the model's parameters."""
+        blob = json.dumps(self.to_parameters(), sort_keys=True, default=str).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+    def summary(self) -> str:
+        """Return a human-readable description of the model."""
+        lines = [f'states ({self.n}): {", ".join(self.states)}',
+                 f'inputs ({self.m}): {", ".join(self.inputs)}',
+                 f'random parameters ({self.d}):']
+        for p in self.parameters:
+            d = p.density
+            lo, hi = d.support
+            lines.append(f'  {p.name} ~ {d.spec()}  [{d.family}]  support [{lo:g}, {hi:g}], '
+                         f'mean {d.mean():.6g}, std {math.sqrt(d.var()):.6g}')
+        s = self.structure
+        kind = 'affine' if s.affine else ('polynomial' if s.polynomial else 'non-polynomial')
+        lines.append(f'dependence: {kind}, {len(s.terms)} term(s): '
+                     + (', '.join(t.label for t in s.terms) or 'none (deterministic)'))
+        for mat in ('A', 'B'):
+            rows = getattr(self, mat)
+            written = self.source.get(f'model.{mat}')
+            unc = [(i, j) for i, r in enumerate(rows) for j, e in enumerate(r)
+                   if not e.is_constant()]
+
+            def text(i: int, j: int, rows: Any = rows, written: Any = written) -> str:
+                return str(written[i * len(rows[0]) + j]) if written else str(rows[i][j])
+
+            lines.append(f'  uncertain {mat} entries: '
+                         + (', '.join(f'{mat}[{i},{j}] = {text(i, j)}' for i, j in unc)
+                            or 'none'))
+        lines.append(f'Q eigenvalues: {np.array2string(np.linalg.eigvalsh(self.Q), precision=3)}')
+        lines.append(f'R eigenvalues: {np.array2string(np.linalg.eigvalsh(self.R), precision=3)}')
+        lines.append(f'model hash: {self.hash}')
+        return '\n'.join(lines)
+
+
+def _check_weight(M: FloatArray, name: str, definite: bool) -> None:
+    scale = max(1.0, float(np.abs(M).max()))
+    if not np.allclose(M, M.T, rtol=0, atol=1e-12 * scale):
+        raise ValueError(f'{name} must be symmetric (max |{name} - {name}^T| = '
+                         f'{np.abs(M - M.T).max():.3g})')
+    w = np.linalg.eigvalsh(0.5 * (M + M.T))
+    if definite and w.min() <= 1e-14 * scale:
+        raise ValueError(f'{name} must be positive definite (smallest eigenvalue {w.min():.3g})')
+    if not definite and w.min() < -1e-12 * scale:
+        raise ValueError(f'{name} must be positive semidefinite '
+                         f'(smallest eigenvalue {w.min():.3g})')
+
+
+def parse_matrix(values: Sequence[Any], rows: int, cols: int, name: str,
+                 names: Sequence[str]) -> tuple[tuple[Expr, ...], ...]:
+    """Parse a row-major list of entries into a matrix of expressions.
+
+    Raises
+    ------
+    ValueError
+        Naming the matrix, row and column of a bad entry, or a wrong length.
+    """
+    vals = list(values)
+    if len(vals) != rows * cols:
+        raise ValueError(f'{name} must have {rows}x{cols} = {rows * cols} entries '
+                         f'(row-major), got {len(vals)}')
+    out = []
+    for i in range(rows):
+        row = []
+        for j in range(cols):
+            try:
+                row.append(parse_expression(vals[i * cols + j], tuple(names)))
+            except ExpressionError as exc:
+                raise ValueError(f'{name}[{i},{j}] = {vals[i * cols + j]!r}: {exc}') from None
+        out.append(tuple(row))
+    return tuple(out)

@@ -1,0 +1,159 @@
+"""Parameter tables: one declaration per setting, shared by the nodes and the CLI.
+
+A :class:`Setting` carries what a ROS ``ParameterDescriptor`` needs (type,
+description, range) and validates a value with an error that names the field.
+The nodes declare their parameters from these tables; the CLI reads the same
+tables from the same YAML file, so both accept and reject the same values.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ['Setting', 'SYNTHESIS_SETTINGS', 'check_setting', 'resolve_settings']
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One node parameter.
+
+    Attributes
+    ----------
+    name
+        Parameter name.
+    type
+        ROS type: ``bool``, ``integer``, ``double``, ``string``,
+        ``string_array`` or ``double_array``.
+    default
+        Default value (of that type).
+    description
+        One line for the ParameterDescriptor and ``--help``.
+    choices
+        Allowed values, when the set is closed.
+    low, high
+        Inclusive numeric range, when one applies.
+    read_only
+        Whether the value is fixed at start-up.
+    """
+
+    name: str
+    type: str
+    default: Any
+    description: str
+    choices: tuple[Any, ...] = ()
+    low: float | None = None
+    high: float | None = None
+    read_only: bool = False
+
+    def check(self, value: Any) -> Any:
+        """Return ``value`` converted to this setting's type, or raise ValueError."""
+        t, name = self.type, self.name
+        if t == 'bool':
+            if not isinstance(value, bool):
+                raise ValueError(f'{name} must be true or false, got {value!r}')
+            return value
+        if t == 'integer':
+            if isinstance(value, bool) or not isinstance(value, int):
+                if isinstance(value, float) and value.is_integer():
+                    value = int(value)
+                else:
+                    raise ValueError(f'{name} must be an integer, got {value!r}')
+        elif t == 'double':
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f'{name} must be a number, got {value!r}')
+            value = float(value)
+            if not math.isfinite(value):
+                raise ValueError(f'{name} must be finite, got {value!r}')
+        elif t == 'string':
+            if not isinstance(value, str):
+                raise ValueError(f'{name} must be a string, got {value!r}')
+        elif t == 'string_array':
+            if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+                raise ValueError(f'{name} must be a list of strings, got {value!r}')
+            value = list(value)
+        elif t == 'double_array':
+            if not isinstance(value, (list, tuple)) or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+                raise ValueError(f'{name} must be a list of numbers, got {value!r}')
+            value = [float(v) for v in value]
+            if not all(math.isfinite(v) for v in value):
+                raise ValueError(f'{name} must hold finite numbers')
+        if self.choices and value not in self.choices:
+            allowed = ', '.join(str(c) for c in self.choices)
+            raise ValueError(f'{name} must be one of {allowed}, got {value!r}')
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if self.low is not None and value < self.low:
+                raise ValueError(f'{name} must be >= {self.low:g}, got {value!r}')
+            if self.high is not None and value > self.high:
+                raise ValueError(f'{name} must be <= {self.high:g}, got {value!r}')
+        return value
+
+
+#: Settings of the synthesis node (and of ``pc-robust synthesize``).
+SYNTHESIS_SETTINGS: tuple[Setting, ...] = (
+    Setting('method', 'string', 'pc',
+            'design method: pc (polynomial chaos), mc (Monte-Carlo samples), '
+            'worst_case (vertices of the support box)',
+            choices=('pc', 'mc', 'worst_case')),
+    Setting('order', 'integer', 5, 'polynomial-chaos order p (method pc)', low=0, high=60),
+    Setting('truncation', 'string', 'total',
+            'PC basis truncation: total degree or tensor product (method pc)',
+            choices=('total', 'tensor')),
+    Setting('samples', 'integer', 200, 'number of sampled plants S (method mc)',
+            low=1, high=1_000_000),
+    Setting('seed', 'integer', 0, 'seed of the Monte-Carlo samples (method mc)',
+            low=0, high=2**63 - 1),
+    Setting('objective', 'string', 'trace_y',
+            'Theorem 3 objective: trace_y (maximise tr Y, the paper) or trace_p '
+            '(minimise tr P, the expected-cost bound)',
+            choices=('trace_y', 'trace_p')),
+    Setting('theorem', 'integer', 3,
+            '3: optimal gain (Theorem 3); 2: a gain with a certified decay rate (Theorem 2)',
+            choices=(2, 3)),
+    Setting('decay_rate', 'double', 0.0,
+            'certified decay rate alpha of E[V] (0: none; required > 0 for theorem 2 '
+            'unless maximize_decay)', low=0.0, high=1e6),
+    Setting('maximize_decay', 'bool', False,
+            'theorem 2: find the largest certified decay rate instead of meeting decay_rate'),
+    Setting('gain_bound', 'double', 10.0,
+            'theorem 2: bound on the normalised gain, as a multiple of the nominal LQR gain',
+            low=1e-6, high=1e9),
+    Setting('formulation', 'string', 'auto',
+            'LMI form: auto, split (exact node blocks), coupled (block-sparse), '
+            'dense (the paper as written)',
+            choices=('auto', 'split', 'coupled', 'dense')),
+    Setting('reduce', 'bool', True,
+            'keep only the convex-hull vertices of the nodes or samples where that is exact'),
+    Setting('scenario_beta', 'double', 1e-6,
+            'confidence parameter beta of the Monte-Carlo scenario bound', low=1e-300, high=0.5),
+    Setting('synthesize_on_start', 'bool', False,
+            'run one synthesis when the node starts (node only)'),
+)
+
+
+def check_setting(table: Sequence[Setting], name: str, value: Any) -> Any:
+    """Validate one value against a table; raise ValueError naming the field."""
+    for s in table:
+        if s.name == name:
+            return s.check(value)
+    known = ', '.join(s.name for s in table)
+    raise ValueError(f'unknown parameter {name!r}; known: {known}')
+
+
+def resolve_settings(table: Sequence[Setting], params: Mapping[str, Any],
+                     overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Return every setting of ``table``: defaults, then ``params``, then ``overrides``.
+
+    Keys of ``params`` that start with ``model.`` are skipped (they belong to the
+    model); any other key the table does not know is an error.
+    """
+    out = {s.name: s.default for s in table}
+    for source in (params, overrides or {}):
+        for k, v in source.items():
+            if k.startswith('model.') or v is None and source is overrides:
+                continue
+            out[k] = check_setting(table, k, v)
+    return out
