@@ -128,7 +128,9 @@ class Structure:
         A, B : numpy.ndarray
             Shapes ``(q, n, n)`` and ``(q, n, m)``.
         """
-        g = np.asarray(g, dtype=float).reshape(-1, len(self.terms))
+        g = np.asarray(g, dtype=float)
+        if g.ndim != 2:
+            g = g.reshape(-1, len(self.terms))
         A = np.broadcast_to(self.A0, (g.shape[0], *self.A0.shape)).copy()
         B = np.broadcast_to(self.B0, (g.shape[0], *self.B0.shape)).copy()
         for k, t in enumerate(self.terms):

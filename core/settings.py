@@ -118,9 +118,9 @@ SYNTHESIS_SETTINGS: tuple[Setting, ...] = (
             'unless maximize_decay)', low=0.0, high=1e6),
     Setting('maximize_decay', 'bool', False,
             'theorem 2: find the largest certified decay rate instead of meeting decay_rate'),
-    Setting('gain_bound', 'double', 10.0,
-            'theorem 2: bound on the normalised gain, as a multiple of the nominal LQR gain',
-            low=1e-6, high=1e9),
+    Setting('cost_bound', 'double', 10.0,
+            'theorem 2 with maximize_decay: bound on tr P, as a multiple of the nominal '
+            'LQR tr P', low=1.0, high=1e12),
     Setting('formulation', 'string', 'auto',
             'LMI form: auto, split (exact node blocks), coupled (block-sparse), '
             'dense (the paper as written)',

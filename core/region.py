@@ -1,0 +1,241 @@
+"""Where a certificate holds: point sets, exact hull reduction, certified mass.
+
+For block-wise LMIs (PC split, Monte Carlo, worst case) every block is an LMI
+in the coefficients ``g = (g_1(Δ), ..., g_r(Δ))`` of the model, affine in ``g``
+for one common (Y, W). A constraint that holds at a set of points therefore
+holds on their convex hull in g-space (NUMERICS.md §6-7): interior points add
+nothing, and only the hull vertices need to be imposed. What the design
+certifies is the set of Δ whose coefficients fall in that hull; its
+probability under the model's density is the *certified mass*.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+from scipy.spatial import ConvexHull, QhullError
+from scipy.stats import binom
+
+from .model import UncertainModel
+
+__all__ = ['PointSet', 'hull_vertices', 'reduce_points', 'certified_region', 'scenario_epsilon',
+           'MASS_SAMPLES', 'MASS_SEED']
+
+FloatArray = NDArray[np.float64]
+
+#: Sample size and seed of the certified-mass estimate when no exact formula applies.
+MASS_SAMPLES = 200_000
+MASS_SEED = 0x5EED
+_MAX_HULL_DIM = 8
+
+
+@dataclass(frozen=True)
+class PointSet:
+    """The points at which a block-wise LMI is imposed.
+
+    Attributes
+    ----------
+    g
+        Coefficients of every block, shape ``(J, r)``.
+    delta
+        The same points in Δ, shape ``(J, d)``, when they are points of Δ
+        (samples, vertices, grid, Gauss nodes of an affine model); else None.
+    kind
+        ``gauss_nodes``, ``eigenvalues``, ``samples``, ``vertices`` or ``grid``.
+    """
+
+    g: FloatArray
+    delta: FloatArray | None
+    kind: str
+
+    @property
+    def count(self) -> int:
+        """Return the number of points."""
+        return int(self.g.shape[0])
+
+    def take(self, idx: NDArray[np.intp]) -> PointSet:
+        """Return the subset of points ``idx``."""
+        return PointSet(self.g[idx], None if self.delta is None else self.delta[idx], self.kind)
+
+
+def _affine_frame(g: FloatArray) -> tuple[FloatArray, FloatArray, int]:
+    """Return the centre, an orthonormal basis (rows) and the rank of the points' affine hull."""
+    centre = g.mean(axis=0)
+    X = g - centre
+    if X.size == 0:
+        return centre, np.zeros((0, g.shape[1])), 0
+    _, s, Vt = np.linalg.svd(X, full_matrices=False)
+    scale = max(float(np.abs(g).max()), 1.0)
+    rank = int(np.sum(s > 1e-11 * scale * math.sqrt(g.shape[0])))
+    return centre, Vt[:rank], rank
+
+
+def hull_vertices(g: FloatArray) -> tuple[NDArray[np.intp], str]:
+    """Return the indices of the points that are vertices of their convex hull.
+
+    Parameters
+    ----------
+    g
+        Points, shape ``(J, r)``.
+
+    Returns
+    -------
+    indices, note
+        Sorted vertex indices, and how they were found (or why all were kept).
+    """
+    J = g.shape[0]
+    if J <= 1:
+        return np.arange(J), 'one point'
+    centre, basis, rank = _affine_frame(g)
+    if rank == 0:
+        return np.array([0]), 'all points coincide'
+    z = (g - centre) @ basis.T
+    if rank == 1:
+        return np.unique([int(np.argmin(z[:, 0])), int(np.argmax(z[:, 0]))]), \
+            'end points on a line'
+    if rank > _MAX_HULL_DIM:
+        return np.arange(J), f'hull in {rank} dimensions not computed; all points kept'
+    if J <= rank + 1:
+        return np.arange(J), 'points form a simplex'
+    try:
+        hull = ConvexHull(z)
+    except QhullError as exc:
+        return np.arange(J), f'qhull failed ({str(exc).splitlines()[0]}); all points kept'
+    note = 'convex hull vertices'
+    if rank < g.shape[1]:
+        note += f' (points span {rank} of {g.shape[1]} dimensions)'
+    return np.sort(hull.vertices), note
+
+
+def reduce_points(points: PointSet) -> tuple[PointSet, dict[str, Any]]:
+    """Keep only the hull vertices of a point set (exact for block-wise LMIs)."""
+    idx, note = hull_vertices(points.g)
+    return points.take(idx), {'points': points.count, 'hull_vertices': int(idx.size),
+                              'reduction': note}
+
+
+def _inside_hull(g_test: FloatArray, g_pts: FloatArray) -> NDArray[np.bool_]:
+    """Return which test points lie in the convex hull of ``g_pts`` (both in g-space)."""
+    centre, basis, rank = _affine_frame(g_pts)
+    scale = max(float(np.abs(g_pts).max()), 1.0)
+    tol = 1e-9 * scale
+    resid = (g_test - centre) - ((g_test - centre) @ basis.T) @ basis
+    on_span = np.linalg.norm(resid, axis=1) <= tol
+    if rank == 0:
+        return on_span
+    zt = (g_test - centre) @ basis.T
+    zp = (g_pts - centre) @ basis.T
+    if rank == 1:
+        return on_span & (zt[:, 0] >= zp[:, 0].min() - tol) & (zt[:, 0] <= zp[:, 0].max() + tol)
+    hull = ConvexHull(zp)
+    inside = np.all(zt @ hull.equations[:, :-1].T + hull.equations[:, -1] <= tol, axis=1)
+    return on_span & inside
+
+
+def certified_region(model: UncertainModel, points: PointSet | None, *, box: bool = False,
+                     grid: bool = False, reason: str = '') -> tuple[dict[str, Any], float]:
+    """Return the set of Δ on which a block-wise certificate holds, and its probability.
+
+    Parameters
+    ----------
+    model
+        The model (its densities give the probability).
+    points
+        The points the LMI was imposed at (all of them, or their hull vertices);
+        None when no hull argument applies.
+    box
+        The points are the vertices of the support box (worst-case design).
+    grid
+        The points are a grid of the box for non-affine dependence: the
+        certificate holds on the hull of the grid in g-space only.
+    reason
+        For ``points=None``: why no region can be named.
+
+    Returns
+    -------
+    region, mass
+        ``region`` describes the set and how ``mass`` was computed.
+    """
+    if points is None:
+        return ({'kind': 'nodes', 'description': reason or 'the certificate holds for the '
+                 'Galerkin-projected system only; no set of Δ is certified',
+                 'mass_method': 'exact'}, 0.0)
+    s = model.structure
+    names = model.names
+    if box and model.affine:
+        bounds = [list(p.density.support) for p in model.parameters]
+        return ({'kind': 'box', 'description': 'the whole support box (its vertices imposed; '
+                 'the LMI is affine in Δ)', 'bounds': bounds, 'mass_method': 'exact'}, 1.0)
+    if not s.terms:
+        return ({'kind': 'support', 'description': 'the whole support (A and B do not depend '
+                 'on Δ)', 'mass_method': 'exact'}, 1.0)
+    used = sorted({t.exponents.index(1) for t in s.terms}) if s.affine else []  # type: ignore
+    if s.affine and points.delta is not None:
+        # In Δ-coordinates the hull is that of the points; a box when the hull
+        # vertices are the corners of the points' bounding box.
+        lo = points.delta.min(axis=0)
+        hi = points.delta.max(axis=0)
+        vidx, _ = hull_vertices(points.delta[:, used])
+        corners = {tuple(np.round(v, 12)) for v in points.delta[vidx][:, used]}
+        box_corners = {tuple(np.round(np.where(np.array(bits), hi[used], lo[used]), 12))
+                       for bits in np.ndindex(*(2,) * len(used))}
+        if corners == box_corners:
+            mass = 1.0
+            bounds = []
+            for k, p in enumerate(model.parameters):
+                if k in used:
+                    mass *= float(p.density.cdf(hi[k]) - p.density.cdf(lo[k]))
+                    bounds.append([float(lo[k]), float(hi[k])])
+                else:
+                    bounds.append(list(p.density.support))
+            kind = 'interval' if model.d == 1 else 'box'
+            return ({'kind': kind, 'description': f'the {kind} spanned by the {points.count} '
+                     f'{points.kind.replace("_", " ")}', 'bounds': bounds,
+                     'mass_method': 'exact'}, mass)
+    desc = (f'the convex hull (in the coefficients {", ".join(t.label for t in s.terms)}) '
+            f'of the {points.count} {points.kind.replace("_", " ")}')
+    if grid:
+        desc += '; a grid, not a proof for the rest of the box'
+    rng = np.random.default_rng(MASS_SEED)
+    if model.d == 1:
+        # Quantile cells: the probability of each is exactly 1/M.
+        M = MASS_SAMPLES
+        q = (np.arange(M) + 0.5) / M
+        test = model.parameters[0].density.ppf(q)[:, None]
+        method = f'quadrature ({M} equal-probability cells)'
+    else:
+        test = np.column_stack([p.density.sample(rng, MASS_SAMPLES) for p in model.parameters])
+        method = f'sample ({MASS_SAMPLES} draws, seed {MASS_SEED})'
+    inside = _inside_hull(s.coefficients(test, names), points.g)
+    mass = float(inside.mean())
+    region = {'kind': 'hull', 'description': desc, 'mass_method': method}
+    if model.d > 1:
+        region['mass_std_error'] = math.sqrt(max(mass * (1 - mass), 0.0) / MASS_SAMPLES)
+    return region, mass
+
+
+def scenario_epsilon(zeta: int, samples: int, beta: float) -> float:
+    """Return the scenario-theory violation bound for a convex program.
+
+    With ``zeta`` decision variables and ``samples`` independent scenarios, the
+    solution violates the constraint of a new scenario with probability at most
+    epsilon, with confidence ``1 - beta``: the smallest epsilon with
+    ``sum_{i<zeta} C(S, i) eps^i (1 - eps)^(S - i) <= beta``
+    (Campi & Garatti 2008, tightening Calafiore & Campi 2006).
+
+    Returns
+    -------
+    float
+        epsilon in (0, 1]; 1.0 when ``samples <= zeta`` (no guarantee).
+    """
+    if not 0 < beta < 1:
+        raise ValueError(f'scenario_beta must be in (0, 1), got {beta}')
+    if samples <= zeta:
+        return 1.0
+    f = lambda eps: float(binom.cdf(zeta - 1, samples, eps)) - beta  # noqa: E731
+    return float(brentq(f, 1e-15, 1.0 - 1e-15, xtol=1e-14, rtol=1e-12))

@@ -1,0 +1,129 @@
+"""The one result type of analysis and synthesis."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ['SynthesisResult', 'RESULT_KEYS', 'to_jsonable']
+
+FloatArray = NDArray[np.float64]
+
+#: The keys of :meth:`SynthesisResult.to_dict`, in order (``pc-robust synthesize --json``).
+RESULT_KEYS = (
+    'K', 'P', 'Y', 'W', 'trace_y', 'p_norm', 'alpha', 'status', 'reason', 'solver',
+    'solve_time_s', 'n_variables', 'blocks', 'method', 'order', 'samples', 'seed',
+    'formulation', 'verification', 'worst_case_gap', 'certified_region', 'certified_mass',
+    'scenario_epsilon',
+)
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Return ``obj`` with numpy values turned into plain JSON values (non-finite -> None)."""
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer, int)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    return obj
+
+
+@dataclass(frozen=True)
+class SynthesisResult:
+    """The outcome of an analysis (Theorem 1) or a synthesis (Theorems 2, 3).
+
+    Attributes
+    ----------
+    K
+        The gain (m x n), u = K x; None when no gain was found.
+    P
+        The Lyapunov certificate (n x n), P = Y^-1 for synthesis.
+    Y, W
+        The LMI variables (Y = P^-1, W = K Y); None for an analysis.
+    trace_y
+        tr Y (the objective of Theorem 3 as published).
+    p_norm
+        Spectral norm of P, the figure the seed paper plots.
+    alpha
+        Decay rate of E[x^T P x] that P certifies on the certified set.
+    status
+        ``optimal``, ``infeasible``, ``unbounded``, ``inaccurate``, ``failed`` or ``error``.
+    reason
+        Why, when the status is not ``optimal``; notes (fallbacks, warnings) otherwise.
+    solver
+        The solver that produced the answer, with any fallback stated.
+    solve_time_s
+        Wall time inside the solver(s), in seconds.
+    n_variables
+        Scalar decision variables of the program solved.
+    blocks
+        The LMI blocks: count, sizes, points before and after hull reduction.
+    method, order, samples, seed, formulation
+        How the design was posed.
+    verification
+        Checks made after the solve (see :func:`pc_robust_ros.core.verify.verify_gain`).
+    worst_case_gap
+        Relative gap of the objective to the worst-case design of the same model.
+    certified_region, certified_mass, scenario_epsilon
+        Where the certificate holds exactly, its probability, and for Monte-Carlo
+        designs the scenario-theory violation bound.
+    """
+
+    K: FloatArray | None
+    P: FloatArray | None
+    Y: FloatArray | None
+    W: FloatArray | None
+    trace_y: float | None
+    p_norm: float | None
+    alpha: float | None
+    status: str
+    reason: str
+    solver: str
+    solve_time_s: float
+    n_variables: int
+    blocks: dict[str, Any]
+    method: str
+    order: int | None
+    samples: int | None
+    seed: int | None
+    formulation: str
+    verification: dict[str, Any] = field(default_factory=dict)
+    worst_case_gap: float | None = None
+    certified_region: dict[str, Any] = field(default_factory=dict)
+    certified_mass: float | None = None
+    scenario_epsilon: float | None = None
+    #: Internal: the block points (coefficients g_k) that carry the certificate.
+    points: FloatArray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def ok(self) -> bool:
+        """Return True when the solve is optimal (a gain that can be used)."""
+        return self.status == 'optimal' and self.K is not None
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the result as plain JSON values, with exactly :data:`RESULT_KEYS`."""
+        return {k: to_jsonable(getattr(self, k)) for k in RESULT_KEYS}
+
+    def to_json(self, **kwargs: Any) -> str:
+        """Return the result as a JSON string."""
+        return json.dumps(self.to_dict(), allow_nan=False, **kwargs)
+
+    def summary(self) -> str:
+        """Return a one-line summary: status, tr Y, ||P||, solve time."""
+        if self.trace_y is None:
+            return f'{self.status}: {self.reason}'
+        return (f'{self.status}: tr Y = {self.trace_y:.6f}, ||P|| = {self.p_norm:.2f}, '
+                f'solve {self.solve_time_s * 1e3:.1f} ms')

@@ -1,0 +1,42 @@
+"""Small models for tests, built through the same flat parameters as a model file."""
+
+import numpy as np
+
+from pc_robust_ros.core.config import model_from_parameters
+
+
+def flat_model(A, B, Q, R, names=('d',), densities=('uniform(-1, 1)',)):
+    """Return a model from row-major lists (entries may be expression strings)."""
+    A = np.asarray(A, dtype=object)
+    B = np.asarray(B, dtype=float)
+    n, m = B.shape
+    return model_from_parameters({
+        'model.states': [f'x{i}' for i in range(n)],
+        'model.inputs': [f'u{i}' for i in range(m)],
+        'model.uncertainty.names': list(names),
+        'model.uncertainty.densities': list(densities),
+        'model.A': [str(a) for a in A.ravel()],
+        'model.B': B.ravel().tolist(),
+        'model.Q': np.asarray(Q, dtype=float).ravel().tolist(),
+        'model.R': np.asarray(R, dtype=float).ravel().tolist(),
+    })
+
+
+def random_model(rng, n=3, m=2, density='uniform(-1, 1)', spread=0.2):
+    """A well-scaled random model, affine in one parameter d."""
+    A0 = rng.normal(size=(n, n)) * 0.5
+    A1 = rng.normal(size=(n, n)) * spread
+    A = [[f'{float(A0[i, j])!r} + {float(A1[i, j])!r}*d' for j in range(n)] for i in range(n)]
+    return flat_model(A, rng.normal(size=(n, m)), np.eye(n), np.eye(m), densities=(density,))
+
+
+def two_parameter_f16(f16, truncation_note=''):
+    """The F-16 with its two uncertain entries driven by two independent parameters."""
+    p = dict(f16.source)
+    p['model.uncertainty.names'] = ['d', 'e']
+    p['model.uncertainty.densities'] = ['uniform(-1, 1)', 'uniform(-1, 1)']
+    A = list(p['model.A'])
+    A[2] = '-7.2748*(1 + 0.4*d)'
+    A[7] = '0.9276*(1 + 0.4*e)'
+    p['model.A'] = A
+    return model_from_parameters(p)
