@@ -44,3 +44,9 @@ mc_synthesis:
     method: mc
     samples: 200
     seed: 0
+
+# Worst-case (vertex) design: the LMI at d = -1 and d = +1, which holds on the
+# whole support box; PC and MC converge to it as their nodes reach the ends.
+wc_synthesis:
+  ros__parameters:
+    method: worst_case

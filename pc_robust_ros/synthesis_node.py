@@ -1,0 +1,339 @@
+"""The synthesis node: the uncertain model in ROS parameters, a service in, a latched gain out.
+
+Interface
+---------
+- parameters: the ``model.*`` keys of the model file and the synthesis settings
+  (:data:`pc_robust_ros.core.settings.SYNTHESIS_SETTINGS`);
+- service ``~/synthesize`` (std_srvs/Trigger): solve with the current parameters,
+  answer after the gain is published; a call during a solve is answered at once
+  with ``busy: ...``;
+- topic ``~/gain`` (std_msgs/Float64MultiArray, latched): K, dims ``rows``/``cols``;
+- topic ``~/report`` (std_msgs/String, latched): the JSON result, the parameters
+  used and the model hash;
+- ``/diagnostics``: last status, solve time, verification margin.
+
+The solve runs in a separate worker process, so the executor keeps serving
+parameters, topics and diagnostics during it, and a solver crash cannot take
+the node down.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import sys
+import threading
+import time
+from concurrent.futures import CancelledError, Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import Trigger
+
+from .core.config import (
+    MODEL_KEYS,
+    ConfigError,
+    default_params_file,
+    model_from_parameters,
+    read_parameters,
+)
+from .core.settings import SYNTHESIS_SETTINGS, check_setting
+from .messages import LATCHED, descriptor, matrix_to_msg, plain
+
+__all__ = ['SynthesisNode', 'main', 'solve_job']
+
+_SETTING_NAMES = {s.name for s in SYNTHESIS_SETTINGS}
+_DESIGN_KEYS = ('order', 'truncation', 'samples', 'seed', 'theorem', 'objective', 'decay_rate',
+                'maximize_decay', 'cost_bound', 'formulation', 'reduce', 'scenario_beta')
+# Parameters every rclpy node has; they belong to rclpy, not to this node's tables.
+_ROS_OWN = {'use_sim_time', 'start_type_description_service'}
+
+
+def solve_job(model_params: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any]:
+    """Run one synthesis (in the worker process); return the result as JSON values."""
+    from .core.synthesis import SynthesisError, synthesize
+
+    model = model_from_parameters(model_params)
+    try:
+        r = synthesize(model, settings['method'], **{k: settings[k] for k in _DESIGN_KEYS})
+    except (SynthesisError, ValueError) as exc:
+        return {'status': 'error', 'reason': str(exc), 'K': None}
+    return r.to_dict()
+
+
+def _warm_up() -> bool:
+    import pc_robust_ros.core.synthesis  # noqa: F401 - import numpy, scipy, clarabel once
+
+    return True
+
+
+class SynthesisNode(Node):
+    """PC/MC/worst-case EMS synthesis as a ROS 2 node (default name ``pc_synthesis``)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('pc_synthesis', **kwargs)
+        self._declare()
+        # Validate the start-up values as one set: a bad file stops the node here,
+        # with the bad field named, before anything is advertised.
+        self._model_params = self._current_model_params()
+        self._model = model_from_parameters(self._model_params)
+        self._settings = {s.name: check_setting(SYNTHESIS_SETTINGS, s.name,
+                                                plain(self.get_parameter(s.name).value))
+                          for s in SYNTHESIS_SETTINGS}
+        self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._after_set)
+
+        self._busy = threading.Lock()
+        self._state_lock = threading.Lock()
+        self._last: dict[str, Any] | None = None
+        self._last_gain: np.ndarray | None = None
+        self._closing = False
+        self._pool = self._new_pool()
+
+        self._group = ReentrantCallbackGroup()
+        self._diag_group = MutuallyExclusiveCallbackGroup()
+        self._gain_pub = self.create_publisher(Float64MultiArray, '~/gain', LATCHED)
+        self._report_pub = self.create_publisher(String, '~/report', LATCHED)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_service(Trigger, '~/synthesize', self._on_synthesize,
+                            callback_group=self._group)
+        self.create_timer(1.0, self._publish_diagnostics, callback_group=self._diag_group)
+        self._start_timer = None
+        if self._settings['synthesize_on_start']:
+            self._start_timer = self.create_timer(0.0, self._synthesize_on_start,
+                                                  callback_group=self._group)
+        self.get_logger().info(
+            f'ready: model {self._model.hash} ({self._model.n} states, {self._model.m} '
+            f'inputs, {self._model.d} random parameters), method {self._settings["method"]}')
+
+    # -- parameters ------------------------------------------------------------
+    def _declare(self) -> None:
+        defaults = read_parameters(default_params_file())
+        unknown = sorted(k for k in getattr(self, '_parameter_overrides', {})
+                         if k not in MODEL_KEYS and k not in _SETTING_NAMES
+                         and k not in _ROS_OWN and not k.startswith('qos_overrides.'))
+        if unknown:
+            raise ConfigError(f'unknown parameter {unknown[0]!r} for {self.get_name()}; known: '
+                              'model.* keys and ' + ', '.join(sorted(_SETTING_NAMES)))
+        for key, (_, text) in MODEL_KEYS.items():
+            default = defaults.get(key, '')
+            self.declare_parameter(key, default, ParameterDescriptor(
+                description=text, dynamic_typing=True))
+        for s in SYNTHESIS_SETTINGS:
+            self.declare_parameter(s.name, s.default, descriptor(s))
+
+    def _current_model_params(self) -> dict[str, Any]:
+        out = {}
+        for key in MODEL_KEYS:
+            v = plain(self.get_parameter(key).value)
+            if v not in ('', None):
+                out[key] = v
+        return out
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        """Judge a proposed set (only this node's names); never act here."""
+        proposed = dict(self._model_params)
+        model_changed = False
+        try:
+            for p in params:
+                if p.name in MODEL_KEYS:
+                    model_changed = True
+                    v = plain(p.value)
+                    if v in ('', None):
+                        proposed.pop(p.name, None)
+                    else:
+                        proposed[p.name] = v
+                elif p.name in _SETTING_NAMES:
+                    check_setting(SYNTHESIS_SETTINGS, p.name, plain(p.value))
+            if model_changed:
+                model_from_parameters(proposed)
+        except (ConfigError, ValueError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _after_set(self, params: list[Parameter]) -> None:
+        with self._state_lock:
+            for p in params:
+                if p.name in MODEL_KEYS:
+                    v = plain(p.value)
+                    if v in ('', None):
+                        self._model_params.pop(p.name, None)
+                    else:
+                        self._model_params[p.name] = v
+                elif p.name in _SETTING_NAMES:
+                    self._settings[p.name] = check_setting(SYNTHESIS_SETTINGS, p.name,
+                                                           plain(p.value))
+            if any(p.name in MODEL_KEYS for p in params):
+                self._model = model_from_parameters(self._model_params)
+                self.get_logger().info(f'model changed: {self._model.hash}')
+
+    # -- synthesis ---------------------------------------------------------------
+    @staticmethod
+    def _new_pool() -> ProcessPoolExecutor:
+        # 'spawn': never fork a process that runs DDS threads.
+        pool = ProcessPoolExecutor(max_workers=1,
+                                   mp_context=multiprocessing.get_context('spawn'))
+        pool.submit(_warm_up)
+        return pool
+
+    def _synthesize_on_start(self) -> None:
+        if self._start_timer is not None:
+            self._start_timer.cancel()
+            self.destroy_timer(self._start_timer)
+            self._start_timer = None
+        ok, message = self.synthesize()
+        self.get_logger().info(f'synthesis on start: {message}')
+
+    def _on_synthesize(self, request: Trigger.Request, response: Trigger.Response
+                       ) -> Trigger.Response:
+        try:
+            response.success, response.message = self.synthesize()
+        except Exception as exc:  # noqa: BLE001 - a bug must not take the node down
+            self.get_logger().error(f'synthesis failed: {type(exc).__name__}: {exc}')
+            response.success, response.message = False, f'error: {type(exc).__name__}: {exc}'
+        return response
+
+    def synthesize(self) -> tuple[bool, str]:
+        """Solve with the current parameters and publish; return (success, one-line message)."""
+        if not self._busy.acquire(blocking=False):
+            return False, ('busy: a synthesis is running; call again when it has answered '
+                           '(nothing was queued)')
+        try:
+            with self._state_lock:
+                model_params = dict(self._model_params)
+                settings = dict(self._settings)
+                model = self._model
+            t0 = time.perf_counter()
+            try:
+                fut: Future = self._pool.submit(solve_job, model_params, settings)
+                result = fut.result()
+            except (BrokenProcessPool, CancelledError, RuntimeError) as exc:
+                if self._closing:
+                    return False, 'shutting down: the synthesis was stopped, nothing published'
+                self._pool = self._new_pool()
+                result = {'status': 'error', 'reason': f'the solver process died ({exc})',
+                          'K': None}
+            wall = time.perf_counter() - t0
+            if self._closing:
+                return False, 'shutting down: the result was not published'
+            ok = result.get('status') == 'optimal' and result.get('K') is not None
+            report = dict(result)
+            report['parameters'] = {**settings, **model_params}
+            report['model_hash'] = model.hash
+            report['node'] = self.get_fully_qualified_name()
+            report['wall_time_s'] = wall
+            report['gain_published'] = ok
+            if ok:
+                K = np.asarray(result['K'], dtype=float)
+                self._gain_pub.publish(matrix_to_msg(K))
+                self._last_gain = K
+            else:
+                report['gain_unchanged'] = self._last_gain is not None
+            self._report_pub.publish(String(data=json.dumps(report, allow_nan=False)))
+            with self._state_lock:
+                self._last = report
+            self._publish_diagnostics()
+            message = _one_line(result)
+            if ok:
+                self.get_logger().info(f'synthesis: {message}')
+            else:
+                self.get_logger().warning(f'synthesis refused, gain unchanged: {message}')
+            return ok, message
+        finally:
+            self._busy.release()
+
+    # -- diagnostics ------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        with self._state_lock:
+            last = self._last
+        st = DiagnosticStatus(name=f'{self.get_name()}: synthesis',
+                              hardware_id=self._model.hash)
+        busy = self._busy.locked()
+        if last is None:
+            st.level, st.message = DiagnosticStatus.OK, 'no synthesis yet'
+        elif last.get('status') == 'optimal':
+            v = last.get('verification') or {}
+            stable = v.get('robustly_stable', False)
+            st.level = DiagnosticStatus.OK if stable else DiagnosticStatus.WARN
+            st.message = ('optimal' if stable else
+                          'optimal, but the gain is not stable over the whole support')
+        else:
+            st.level = DiagnosticStatus.ERROR
+            st.message = f'{last.get("status")}: gain not updated'
+        values = {'busy': busy}
+        if last is not None:
+            v = last.get('verification') or {}
+            mre = v.get('max_real_eig')
+            values.update({
+                'status': last.get('status'), 'solve_time_s': last.get('solve_time_s'),
+                'verification_margin': None if mre is None else -mre,
+                'max_real_eig': mre, 'trace_y': last.get('trace_y'),
+                'p_norm': last.get('p_norm'), 'certified_mass': last.get('certified_mass'),
+                'scenario_epsilon': last.get('scenario_epsilon'),
+                'method': last.get('method'), 'model_hash': last.get('model_hash'),
+                'reason': last.get('reason') or '',
+            })
+        st.values = [KeyValue(key=k, value='' if v is None else str(v)) for k, v in values.items()]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(arr)
+
+    def close(self) -> None:
+        """Stop taking work and end the worker process (a solve in progress is dropped)."""
+        self._closing = True
+        procs = list(getattr(self._pool, '_processes', {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
+
+
+def _one_line(result: dict[str, Any]) -> str:
+    status = result.get('status')
+    if status == 'optimal' and result.get('trace_y') is not None:
+        return (f'{status}: tr Y = {result["trace_y"]:.6f}, ||P|| = {result["p_norm"]:.2f}, '
+                f'solve {1e3 * result["solve_time_s"]:.1f} ms')
+    reason = str(result.get('reason') or '').splitlines()[0] if result.get('reason') else ''
+    return f'{status}: {reason}'[:500]
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until SIGINT or SIGTERM; exit 0 on a clean stop, 2 on bad parameters."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = SynthesisNode()
+        except (ConfigError, ValueError, ParameterException) as exc:
+            print(f'synthesis_node: error: {exc}', file=sys.stderr)
+            return 2
+        executor = MultiThreadedExecutor(num_threads=4)
+        executor.add_node(node)
+        try:
+            executor.spin()
+        finally:
+            # Drop a solve in progress, let its callback return, then tear down:
+            # no half-published state and no callback on a destroyed service.
+            node.close()
+            executor.shutdown(timeout_sec=10.0)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

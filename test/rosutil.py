@@ -1,0 +1,83 @@
+"""Helpers for tests that talk to nodes over ROS 2: clients, waits, subprocesses."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
+from rclpy.parameter import Parameter, parameter_value_to_python
+from std_srvs.srv import Trigger
+
+BIN = Path(sys.prefix) / 'bin'
+
+
+def spin_until(node, predicate, timeout=10.0, executor=None):
+    """Spin ``node`` until ``predicate()`` is true; return whether it became true."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        if executor is not None:
+            executor.spin_once(timeout_sec=0.05)
+        else:
+            rclpy.spin_once(node, timeout_sec=0.05)
+    return predicate()
+
+
+def call(node, client, request, timeout=60.0, executor=None):
+    """Call a service and wait for the answer (None on timeout)."""
+    assert client.wait_for_service(timeout_sec=timeout), f'{client.srv_name} not available'
+    fut = client.call_async(request)
+    spin_until(node, fut.done, timeout, executor)
+    return fut.result() if fut.done() else None
+
+
+def trigger(node, service, timeout=60.0, executor=None):
+    """Call a std_srvs/Trigger service."""
+    return call(node, node.create_client(Trigger, service), Trigger.Request(), timeout, executor)
+
+
+def set_parameters(node, target, values: dict, atomic=False, timeout=10.0):
+    """Set parameters of ``target`` through its parameter service; return the results."""
+    kind, suffix = ((SetParametersAtomically, 'set_parameters_atomically') if atomic
+                    else (SetParameters, 'set_parameters'))
+    cli = node.create_client(kind, f'{target}/{suffix}')
+    req = kind.Request()
+    req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+    res = call(node, cli, req, timeout)
+    return [res.result] if atomic else list(res.results)
+
+
+def get_parameters(node, target, names, timeout=10.0):
+    """Return the values of parameters of ``target``."""
+    cli = node.create_client(GetParameters, f'{target}/get_parameters')
+    req = GetParameters.Request(names=list(names))
+    res = call(node, cli, req, timeout)
+    return [parameter_value_to_python(v) for v in res.values]
+
+
+@contextmanager
+def running(executable, *args, log_dir: Path, env=None):
+    """Run an installed executable as a subprocess; stop it with SIGINT at the end."""
+    env = {**os.environ, **(env or {})}
+    out = open(log_dir / f'{executable}.log', 'w')  # noqa: SIM115 - closed below
+    proc = subprocess.Popen([str(BIN / executable), *args], stdout=out,
+                            stderr=subprocess.STDOUT, env=env)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        out.close()

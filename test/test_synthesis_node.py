@@ -1,0 +1,262 @@
+"""The synthesis node, in process and as a separate process, through real rclpy clients."""
+
+import json
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from rosutil import get_parameters, running, set_parameters, spin_until, trigger
+from std_msgs.msg import Float64MultiArray, String
+
+from pc_robust_ros.core.config import read_parameters
+from pc_robust_ros.core.synthesis import synthesize
+from pc_robust_ros.messages import LATCHED, msg_to_matrix
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope='module')
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+class Latest:
+    """The latest message of a latched topic."""
+
+    def __init__(self, node, kind, topic):
+        self.msgs = []
+        self.sub = node.create_subscription(kind, topic, self.msgs.append, LATCHED)
+
+    @property
+    def last(self):
+        return self.msgs[-1] if self.msgs else None
+
+
+def _overrides(f16_yaml, node='pc_synthesis', **settings):
+    params = read_parameters(f16_yaml, node)
+    params.update(settings)
+    return [Parameter(k, value=v) for k, v in params.items()]
+
+
+def test_in_process_gain_equals_core(ros, f16_yaml, f16):
+    from pc_robust_ros.synthesis_node import SynthesisNode
+
+    node = SynthesisNode(parameter_overrides=_overrides(f16_yaml, order=3))
+    client = rclpy.create_node('in_process_client')
+    ex = rclpy.executors.MultiThreadedExecutor(num_threads=4)
+    ex.add_node(node)
+    ex.add_node(client)
+    spinner = threading.Thread(target=ex.spin, daemon=True)
+    spinner.start()
+    try:
+        gain = Latest(client, Float64MultiArray, '/pc_synthesis/gain')
+        report = Latest(client, String, '/pc_synthesis/report')
+        res = trigger_threaded(client, '/pc_synthesis/synthesize')
+        assert res.success, res.message
+        assert res.message.startswith('optimal: tr Y = 740.15')
+        assert wait(lambda: gain.last is not None and report.last is not None)
+        msg = gain.last
+        assert [d.label for d in msg.layout.dim] == ['rows', 'cols']
+        assert [(d.size, d.stride) for d in msg.layout.dim] == [(2, 10), (5, 5)]
+        assert msg.layout.data_offset == 0
+        K = msg_to_matrix(msg)
+        np.testing.assert_allclose(K, synthesize(f16, 'pc', order=3).K, rtol=1e-9, atol=1e-12)
+        rep = json.loads(report.last.data)
+        assert rep['status'] == 'optimal' and rep['order'] == 3
+        assert rep['model_hash'] == f16.hash and rep['parameters']['order'] == 3
+        assert rep['parameters']['model.A'][2] == '-7.2748*(1 + 0.4*d)'
+    finally:
+        ex.shutdown()
+        node.close()
+        node.destroy_node()
+        client.destroy_node()
+
+
+def trigger_threaded(node, service, timeout=60.0):
+    from std_srvs.srv import Trigger
+
+    cli = node.create_client(Trigger, service)
+    assert cli.wait_for_service(timeout_sec=10)
+    fut = cli.call_async(Trigger.Request())
+    assert wait(fut.done, timeout)
+    return fut.result()
+
+
+def wait(predicate, timeout=10.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.02)
+    return predicate()
+
+
+def test_cross_process(ros, f16_yaml, f16, tmp_path):
+    client = rclpy.create_node('cross_process_client')
+    with running('synthesis_node', '--ros-args', '--params-file', str(f16_yaml),
+                 log_dir=tmp_path) as proc:
+        res = trigger(client, '/pc_synthesis/synthesize')
+        assert res is not None and res.success, (res, (tmp_path / 'synthesis_node.log').read_text())
+        # A subscriber that joins after the publication still gets the gain.
+        gain = Latest(client, Float64MultiArray, '/pc_synthesis/gain')
+        assert spin_until(client, lambda: gain.last is not None, 10)
+        K5 = msg_to_matrix(gain.last, shape=(2, 5))
+        np.testing.assert_allclose(K5, synthesize(f16, 'pc', order=5).K, rtol=1e-9, atol=1e-12)
+
+        # A new order through the parameter service gives a new gain on the next call.
+        (r,) = set_parameters(client, '/pc_synthesis', {'order': 10})
+        assert r.successful
+        assert get_parameters(client, '/pc_synthesis', ['order']) == [10]
+        res = trigger(client, '/pc_synthesis/synthesize')
+        assert res.success and 'tr Y = 728.75' in res.message
+        assert spin_until(client, lambda: len(gain.msgs) >= 2, 10)
+        assert not np.allclose(msg_to_matrix(gain.last), K5)
+
+        # Bad parameters are refused with a reason naming the field; nothing changes.
+        bad = {'order': -1, 'method': 'bayes', 'model.R': [1.0, 0.0, 0.0, -1.0]}
+        for name, value in bad.items():
+            (r,) = set_parameters(client, '/pc_synthesis', {name: value})
+            assert not r.successful and name.split('.')[-1] in r.reason, r.reason
+        A = list(read_parameters(f16_yaml)['model.A'])
+        A[3] = '-32.1739*z'
+        (r,) = set_parameters(client, '/pc_synthesis', {'model.A': A})
+        assert not r.successful and "model.A[0,3]" in r.reason and "unknown name 'z'" in r.reason
+        assert get_parameters(client, '/pc_synthesis', ['order']) == [10]
+
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+    client.destroy_node()
+
+
+def test_atomic_model_change_and_failures(ros, f16_yaml, tmp_path):
+    client = rclpy.create_node('atomic_client')
+    with running('synthesis_node', '--ros-args', '--params-file', str(f16_yaml),
+                 log_dir=tmp_path):
+        assert trigger(client, '/pc_synthesis/synthesize').success
+        gain = Latest(client, Float64MultiArray, '/pc_synthesis/gain')
+        report = Latest(client, String, '/pc_synthesis/report')
+        assert spin_until(client, lambda: gain.last is not None, 10)
+        first = msg_to_matrix(gain.last)
+
+        # A 2-state model needs A, B, Q, states together: one at a time is refused.
+        two = {'model.states': ['x', 'v'], 'model.inputs': ['f'],
+               'model.A': ['0', '1', '-2*(1 + 0.3*d)', '-0.4'], 'model.B': [0.0, 1.0],
+               'model.Q': [1.0, 0.0, 0.0, 1.0], 'model.R': [1.0]}
+        (r,) = set_parameters(client, '/pc_synthesis', {'model.A': two['model.A']})
+        assert not r.successful and 'model.A must have 5x5 = 25 entries' in r.reason
+        (r,) = set_parameters(client, '/pc_synthesis', two, atomic=True)
+        assert r.successful, r.reason
+        res = trigger(client, '/pc_synthesis/synthesize')
+        assert res.success
+        assert spin_until(client, lambda: len(gain.msgs) >= 2, 10)
+        assert msg_to_matrix(gain.last).shape == (1, 2)
+
+        # An infeasible decay rate: success=false with the reason; the gain stays.
+        two_bad = {**two, 'model.A': ['-1 + 0.1*d', '0', '0', '1'], 'model.B': [0.0, 1.0]}
+        assert set_parameters(client, '/pc_synthesis', two_bad, atomic=True)[0].successful
+        assert set_parameters(client, '/pc_synthesis', {'theorem': 2, 'decay_rate': 3.0})[0] \
+            .successful
+        kept = msg_to_matrix(gain.last)
+        res = trigger(client, '/pc_synthesis/synthesize')
+        assert not res.success and res.message.startswith('infeasible')
+        assert spin_until(client, lambda: report.last is not None and
+                          json.loads(report.last.data)['status'] == 'infeasible', 10)
+        rep = json.loads(report.last.data)
+        assert rep['gain_published'] is False and rep['gain_unchanged'] is True
+        assert 'no gain certifies decay rate 3' in rep['reason']
+        late = Latest(client, Float64MultiArray, '/pc_synthesis/gain')
+        assert spin_until(client, lambda: late.last is not None, 10)
+        np.testing.assert_array_equal(msg_to_matrix(late.last), kept)
+        assert not np.array_equal(kept, first)
+    client.destroy_node()
+
+
+def test_busy_and_responsive_during_a_solve(ros, f16_yaml, tmp_path):
+    client = rclpy.create_node('busy_client')
+    # Every one of 400 samples imposed: a solve of a second or more.
+    with running('synthesis_node', '--ros-args', '--params-file', str(f16_yaml),
+                 '-r', '__node:=mc_synthesis', '-p', 'mc_synthesis:samples:=400',
+                 '-p', 'mc_synthesis:reduce:=false',
+                 log_dir=tmp_path):
+        from std_srvs.srv import Trigger
+
+        cli = client.create_client(Trigger, '/mc_synthesis/synthesize')
+        assert cli.wait_for_service(timeout_sec=20)
+        first = cli.call_async(Trigger.Request())
+        time.sleep(0.3)
+        second = cli.call_async(Trigger.Request())
+        assert spin_until(client, second.done, 5)
+        assert not second.result().success and second.result().message.startswith('busy: ')
+        assert not first.done()
+        # Parameters answer while the solve runs.
+        t0 = time.monotonic()
+        assert get_parameters(client, '/mc_synthesis', ['samples']) == [400]
+        assert time.monotonic() - t0 < 2.0
+        assert spin_until(client, first.done, 120)
+        assert first.result().success, first.result().message
+    client.destroy_node()
+
+
+def test_bad_parameter_file_stops_with_a_clear_error(tmp_path, f16_yaml):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(f16_yaml.read_text().replace('order: 5', 'order: 5\n    ordr: 3'))
+    r = subprocess.run([str(Path(sys.prefix) / 'bin' / 'synthesis_node'), '--ros-args',
+                        '--params-file', str(bad)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert "unknown parameter 'ordr'" in r.stderr and 'Traceback' not in r.stderr
+
+
+def test_launch_file_names(tmp_path):
+    """Load the launch file against stand-ins for `launch` (not installed here)."""
+    import importlib.util
+    import sys
+    import types
+    from pathlib import Path
+
+    made = []
+
+    class Rec:
+        def __init__(self, *args, **kwargs):
+            self.args, self.kwargs = args, kwargs
+            made.append(self)
+
+    fakes = {'launch': {'LaunchDescription': Rec}, 'launch.actions': {
+        'DeclareLaunchArgument': Rec}, 'launch.substitutions': {'LaunchConfiguration': Rec},
+        'launch_ros': {}, 'launch_ros.actions': {'Node': Rec}}
+    saved = {k: sys.modules.get(k) for k in fakes}
+    try:
+        for name, attrs in fakes.items():
+            mod = types.ModuleType(name)
+            mod.__dict__.update(attrs)
+            sys.modules[name] = mod
+        share = Path(sys.prefix) / 'share' / 'pc_robust_ros'
+        spec = importlib.util.spec_from_file_location('synthesis_launch',
+                                                      share / 'launch' / 'synthesis_launch.py')
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        module.generate_launch_description()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                sys.modules.pop(k, None)
+            else:
+                sys.modules[k] = v
+    nodes = [r.kwargs for r in made if 'executable' in r.kwargs]
+    assert {n['name'] for n in nodes} == {'pc_synthesis', 'mc_synthesis', 'wc_synthesis'}
+    assert {(n['package'], n['executable']) for n in nodes} == {('pc_robust_ros',
+                                                                 'synthesis_node')}
+    default = [r for r in made if r.args[:1] == ('params_file',) and 'default_value' in
+               r.kwargs][0].kwargs['default_value']
+    assert Path(default) == share / 'config' / 'f16.yaml' and Path(default).is_file()
+    for name in ('pc_synthesis', 'mc_synthesis', 'wc_synthesis'):
+        read_parameters(default, name)
