@@ -183,5 +183,10 @@ def galerkin(model: UncertainModel, pc: PolynomialChaos) -> GalerkinModel:
         if not np.all(np.isfinite(g)):
             raise ValueError(f'the term {t.label} is not finite at a quadrature node')
         G = phi.T @ ((weights * g)[:, None] * phi)
-        Ts.append(0.5 * (G + G.T))
+        G = 0.5 * (G + G.T)
+        # Entries that are zero in exact arithmetic come out as rounding noise
+        # (~1e-17); left in, they make near-empty LMI rows that upset solvers'
+        # equilibration.
+        G[np.abs(G) < 64 * np.finfo(float).eps * max(np.abs(G).max(), 1e-300)] = 0.0
+        Ts.append(G)
     return GalerkinModel(model=model, pc=pc, T=tuple(Ts))

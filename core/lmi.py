@@ -131,8 +131,14 @@ class SDP:
             rows_A.append(A)
             rows_b.append(b)
         A = np.vstack(rows_A)
-        A[np.abs(A) < 1e-300] = 0.0
-        return sp.csc_matrix(A), np.concatenate(rows_b)
+        b = np.concatenate(rows_b)
+        # Coefficients at rounding level relative to the data are noise (e.g. from
+        # products of matrices with exact zeros); drop them so that no row is
+        # nearly but not exactly empty.
+        tiny = 1e-14 * max(float(np.abs(A).max()), 1e-300)
+        A[np.abs(A) < tiny] = 0.0
+        b[np.abs(b) < 1e-14 * max(float(np.abs(b).max()), 1.0)] = 0.0
+        return sp.csc_matrix(A), b
 
 
 @dataclass(frozen=True)
@@ -184,7 +190,10 @@ def _solve_clarabel(sdp: SDP, time_limit: float) -> SolveOutcome:
     st = clarabel.DefaultSettings()
     st.verbose = False
     st.time_limit = time_limit
-    st.chordal_decomposition_enable = False
+    # Chordal decomposition (Clarabel's default) splits the large, sparse coupled
+    # and dense Galerkin blocks into cliques: orders of magnitude faster there,
+    # and measured to keep every F-16 design at 'Solved'.
+    st.chordal_decomposition_enable = True
     P = sp.csc_matrix((sdp.nvar, sdp.nvar))
     t0 = time.perf_counter()
     try:
