@@ -1,0 +1,520 @@
+"""Batch simulation of sample plants under one state-feedback gain.
+
+Each sample plant ``s`` is the closed loop ``x' = (A(Δ_s) + B(Δ_s) K) x`` of the
+uncertain model at one parameter sample Δ_s. The loop is discretised exactly,
+
+    Φ_s = expm((A_s + B_s K) dt),   x_{k+1} = Φ_s x_k,
+
+once per run and for all plants at once, so a step costs one batched
+matrix-vector product and carries no integration error. The inputs ``u = K x``
+are recorded with the states so that the cost ``∫ xᵀQx + uᵀRu dt`` can be
+evaluated offline (:func:`cost_integral`).
+
+A plant whose state grows past a threshold is *diverged*: it is flagged, the
+step is recorded, and its state is frozen at its last finite value, so that
+nothing downstream (messages, logs, plots) ever sees inf or NaN. Diverged
+plants are data, not errors.
+
+The parameter samples and initial states are inputs, never drawn inside the
+simulator: a caller that compares gains draws them once
+(:func:`draw_deltas`, :func:`draw_initial_states`) and reuses them for every
+gain (common random numbers), so that the gains are compared on the same plants.
+
+Examples
+--------
+>>> rng = np.random.default_rng(1)
+>>> deltas = draw_deltas(rng, model, 1000)
+>>> x0 = draw_initial_states(rng, 1000, model.n, mode='fixed', x0=np.ones(model.n))
+>>> res = simulate(model, K, deltas, x0, dt=0.01, steps=2000)
+>>> res.cost(model.Q, model.R)   # one value per plant
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .model import UncertainModel, check_shape
+
+__all__ = [
+    'BatchSimulator',
+    'SimulationResult',
+    'closed_loop',
+    'cost_integral',
+    'discretize',
+    'draw_deltas',
+    'draw_initial_states',
+    'expm_batched',
+    'simulate',
+]
+
+FloatArray = NDArray[np.float64]
+
+# numpy < 2 names it trapz.
+_trapezoid = getattr(np, 'trapezoid', None) or np.trapz
+
+#: Floor of the divergence scale, so that a plant started at the origin still has a
+#: finite threshold.
+_X0_FLOOR = 1e-12
+
+
+def _check_deltas(model: UncertainModel, deltas: Any) -> FloatArray:
+    try:
+        D = np.asarray(deltas, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f'deltas must be a numeric array of shape (S, {model.d}): {exc}') from None
+    if D.ndim == 1 and model.d == 1:
+        D = D[:, None]
+    if D.ndim != 2 or D.shape[1] != model.d or D.shape[0] < 1:
+        raise ValueError(f'deltas must have shape (S, {model.d}) with S >= 1 '
+                         f'(one row per plant, one column per parameter '
+                         f'{", ".join(model.names)}), got {D.shape}')
+    if not np.all(np.isfinite(D)):
+        raise ValueError('deltas has entries that are not finite')
+    return D
+
+
+def _check_x0(x0: Any, samples: int, n: int) -> FloatArray:
+    try:
+        X = np.asarray(x0, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f'x0 must be a numeric array of shape ({n},) or ({samples}, {n}): '
+                         f'{exc}') from None
+    if X.shape == (n,):
+        X = np.broadcast_to(X, (samples, n))
+    if X.shape != (samples, n):
+        raise ValueError(f'x0 must have shape ({n},) (one state for every plant) or '
+                         f'({samples}, {n}) (one per plant), got {X.shape}')
+    if not np.all(np.isfinite(X)):
+        raise ValueError('x0 has entries that are not finite')
+    return np.array(X, dtype=float)
+
+
+def _check_dt(dt: Any) -> float:
+    try:
+        h = float(dt)
+    except (TypeError, ValueError):
+        raise ValueError(f'dt must be a number of seconds, got {dt!r}') from None
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError(f'dt must be finite and > 0, got {dt!r}')
+    return h
+
+
+def closed_loop(model: UncertainModel, K: Any, deltas: Any) -> FloatArray:
+    """Return the closed-loop matrices ``A(Δ_s) + B(Δ_s) K``, shape ``(S, n, n)``.
+
+    Raises
+    ------
+    ValueError
+        If ``K`` is not ``m x n`` or ``deltas`` not ``(S, d)``, naming the field.
+    """
+    Kc = check_shape(K, model.m, model.n, 'K')
+    A, B = model.matrices(_check_deltas(model, deltas))
+    return A + B @ Kc
+
+
+def discretize(model: UncertainModel, K: Any, deltas: Any, dt: float
+               ) -> tuple[FloatArray, FloatArray]:
+    """Discretise every sample plant's closed loop exactly.
+
+    Parameters
+    ----------
+    model
+        The uncertain model.
+    K
+        The gain, ``m x n`` (``u = K x``).
+    deltas
+        Parameter samples, shape ``(S, d)`` (or ``(S,)`` when ``d = 1``).
+    dt
+        The step, in seconds (> 0).
+
+    Returns
+    -------
+    Phi : numpy.ndarray
+        ``expm((A_s + B_s K) dt)``, shape ``(S, n, n)``.
+    max_real_eig : numpy.ndarray
+        The largest real part of the eigenvalues of ``A_s + B_s K``, shape ``(S,)``:
+        the exact stability verdict of each plant (stable when negative).
+
+    Raises
+    ------
+    ValueError
+        If a shape is wrong or ``dt`` is not positive, naming the field.
+    """
+    h = _check_dt(dt)
+    Acl = closed_loop(model, K, deltas)
+    # A plant that grows by more than e^709 in one step overflows to inf; the simulator
+    # flags it as diverged at its first step, so the overflow is data, not a warning.
+    with np.errstate(over='ignore', invalid='ignore'):
+        Phi = expm_batched(Acl * h)
+    max_real_eig = np.linalg.eigvals(Acl).real.max(axis=1)
+    return Phi, max_real_eig
+
+
+# Padé [13/13] coefficients and the scaling threshold θ_13 of Higham (2005), Table 2.3.
+_PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
+           40840800.0, 960960.0, 16380.0, 182.0, 1.0)
+_THETA13 = 5.371920351148152
+
+
+def _mm(a: FloatArray, b: FloatArray) -> FloatArray:
+    return np.einsum('sij,sjk->sik', a, b)
+
+
+def expm_batched(A: Any) -> FloatArray:
+    """Return ``expm(A_s)`` for a stack of square matrices, shape ``(S, n, n)``.
+
+    Scaling and squaring with the Padé [13/13] approximant (Higham 2005, SIAM J. Matrix
+    Anal. Appl. 26(4), Algorithm 2.3, its m = 13 branch), each matrix scaled by its own
+    power of two. The products are numpy einsum loops rather than BLAS calls: for many
+    small matrices a multithreaded BLAS (as ``scipy.linalg.expm`` uses) can be slower by
+    orders of magnitude on a loaded machine. Agrees with ``scipy.linalg.expm`` to
+    rounding.
+    """
+    M = np.array(A, dtype=float)
+    if M.ndim != 3 or M.shape[1] != M.shape[2]:
+        raise ValueError(f'A must be a stack of square matrices (S, n, n), got {M.shape}')
+    S, n, _ = M.shape
+    norm1 = np.abs(M).sum(axis=1).max(axis=1)
+    s = np.ceil(np.log2(np.maximum(norm1, np.finfo(float).tiny) / _THETA13))
+    s = np.clip(np.nan_to_num(s, nan=0.0, posinf=1023.0), 0, 1023).astype(np.int64)
+    M /= np.ldexp(1.0, s)[:, None, None]
+    b = _PADE13
+    eye = np.broadcast_to(np.eye(n), M.shape)
+    A2 = _mm(M, M)
+    A4 = _mm(A2, A2)
+    A6 = _mm(A2, A4)
+    U = _mm(M, _mm(A6, b[13] * A6 + b[11] * A4 + b[9] * A2)
+            + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * eye)
+    V = (_mm(A6, b[12] * A6 + b[10] * A4 + b[8] * A2)
+         + b[6] * A6 + b[4] * A4 + b[2] * A2 + b[0] * eye)
+    X = np.linalg.solve(V - U, V + U)
+    for k in range(int(s.max()) if S else 0):
+        sq = s > k
+        X[sq] = _mm(X[sq], X[sq])
+    return np.ascontiguousarray(X)
+
+
+def draw_deltas(rng: np.random.Generator, model: UncertainModel, samples: int) -> FloatArray:
+    """Draw parameter samples Δ_s from the model's densities, shape ``(samples, d)``.
+
+    The parameters are independent; column ``k`` is drawn from parameter ``k``.
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f'rng must be a numpy.random.Generator, got {type(rng).__name__}')
+    S = _check_samples(samples)
+    return np.column_stack([np.asarray(p.density.sample(rng, S), dtype=float).reshape(S)
+                            for p in model.parameters])
+
+
+def _vector(x: Any, n: int, name: str) -> FloatArray:
+    try:
+        v = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f'{name} must be a numeric vector of {n} values: {exc}') from None
+    if v.shape != (n,):
+        raise ValueError(f'{name} must have shape ({n},), got {v.shape}')
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f'{name} has entries that are not finite')
+    return v
+
+
+def _check_samples(samples: Any) -> int:
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+        raise ValueError(f'samples must be an integer >= 1, got {samples!r}')
+    return int(samples)
+
+
+def draw_initial_states(rng: np.random.Generator | None, samples: int, n: int,
+                        mode: str = 'fixed', x0: Any = None, cov: Any = None) -> FloatArray:
+    """Return initial states for ``samples`` plants, shape ``(samples, n)``.
+
+    Parameters
+    ----------
+    rng
+        The generator for ``mode='random'`` (unused, and may be None, for ``'fixed'``).
+    samples, n
+        Number of plants and of states.
+    mode
+        ``'fixed'``: every plant starts at ``x0`` (required, shape ``(n,)``).
+        ``'random'``: ``x0_s ~ N(x0, cov)`` independently, with mean ``x0`` (zero when
+        omitted) and covariance ``cov`` (identity when omitted; symmetric positive
+        semidefinite).
+
+    Raises
+    ------
+    ValueError
+        Naming the field: an unknown mode, a missing or misshapen ``x0``, a ``cov`` that
+        is not ``n x n`` symmetric positive semidefinite, or a missing generator.
+    """
+    S = _check_samples(samples)
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f'n must be an integer >= 1, got {n!r}')
+    if mode == 'fixed':
+        if x0 is None:
+            raise ValueError("x0 is required when mode='fixed'")
+        return np.array(np.broadcast_to(_vector(x0, n, 'x0'), (S, n)))
+    if mode != 'random':
+        raise ValueError(f"mode must be 'fixed' or 'random', got {mode!r}")
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError("rng must be a numpy.random.Generator when mode='random'")
+    mean = np.zeros(n) if x0 is None else _vector(x0, n, 'x0')
+    C = np.eye(n) if cov is None else check_shape(cov, n, n, 'cov')
+    scale = max(1.0, float(np.abs(C).max()))
+    if not np.allclose(C, C.T, rtol=0, atol=1e-12 * scale):
+        raise ValueError('cov must be symmetric')
+    w, V = np.linalg.eigh(0.5 * (C + C.T))
+    if w.min() < -1e-12 * scale:
+        raise ValueError(f'cov must be positive semidefinite (smallest eigenvalue {w.min():.3g})')
+    # A square root through eigh, not Cholesky, so that a singular covariance works too.
+    L = V * np.sqrt(np.clip(w, 0.0, None))
+    return mean + rng.standard_normal((S, n)) @ L.T
+
+
+class BatchSimulator:
+    """Step ``S`` sample plants ``x_{k+1} = Φ_s x_k`` under one gain.
+
+    Parameters
+    ----------
+    model
+        The uncertain model.
+    K
+        The gain, ``m x n``.
+    deltas
+        Parameter samples, shape ``(S, d)``.
+    x0
+        Initial states: shape ``(n,)`` (the same for every plant) or ``(S, n)``.
+    dt
+        The step, in seconds (> 0).
+    divergence
+        A plant diverges when ``‖x_s‖ > divergence * max(‖x0_s‖, 1e-12)`` (> 1).
+
+    Attributes
+    ----------
+    K : numpy.ndarray
+        The gain, ``m x n``.
+    dt : float
+        The step, in seconds.
+    samples, n, m : int
+        Numbers of plants, states and inputs.
+    k : int
+        Steps taken so far; the current time is ``t = k * dt``.
+    Phi : numpy.ndarray
+        The exact one-step transition matrices, ``(S, n, n)``.
+    max_real_eig : numpy.ndarray
+        Per plant, the largest real part of the closed-loop eigenvalues, ``(S,)``.
+    diverged : numpy.ndarray
+        Per plant, whether it has diverged (bool, ``(S,)``).
+    diverged_step : numpy.ndarray
+        Per plant, the first step at which it exceeded the threshold, -1 if never.
+    threshold : numpy.ndarray
+        Per plant, the divergence threshold on ``‖x_s‖``.
+    """
+
+    def __init__(self, model: UncertainModel, K: Any, deltas: Any, x0: Any, dt: float,
+                 divergence: float = 1e6) -> None:
+        self.K = check_shape(K, model.m, model.n, 'K')
+        D = _check_deltas(model, deltas)
+        self.dt = _check_dt(dt)
+        try:
+            div = float(divergence)
+        except (TypeError, ValueError):
+            raise ValueError(f'divergence must be a number > 1, got {divergence!r}') from None
+        if not (math.isfinite(div) and div > 1):
+            raise ValueError(f'divergence must be finite and > 1, got {divergence!r}')
+        self.samples, self.n, self.m = D.shape[0], model.n, model.m
+        self._x = _check_x0(x0, self.samples, self.n)
+        self.Phi, self.max_real_eig = discretize(model, self.K, D, self.dt)
+        self.threshold = div * np.maximum(np.linalg.norm(self._x, axis=1), _X0_FLOOR)
+        self._threshold_sq = self.threshold ** 2
+        self.k = 0
+        self.diverged = np.zeros(self.samples, dtype=bool)
+        self.diverged_step = np.full(self.samples, -1, dtype=np.int64)
+
+    @property
+    def t(self) -> float:
+        """Return the current time ``k * dt`` (computed, never accumulated)."""
+        return self.k * self.dt
+
+    @property
+    def x(self) -> FloatArray:
+        """Return a copy of the current states, ``(S, n)``."""
+        return self._x.copy()
+
+    @property
+    def u(self) -> FloatArray:
+        """Return the current inputs ``u = K x``, ``(S, m)``."""
+        return self._x @ self.K.T
+
+    def step(self, out: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
+        """Advance every plant by one step and return the new states and inputs.
+
+        Parameters
+        ----------
+        out
+            Optional ``(S, n)`` array to receive the new states (no allocation).
+
+        Returns
+        -------
+        x : numpy.ndarray
+            The states at step ``k`` (after the increment), ``(S, n)``: a fresh array
+            (or ``out``) that later steps do not modify.
+        u : numpy.ndarray
+            The inputs ``K x``, ``(S, m)``.
+        """
+        x_prev = self._x
+        x_new = np.einsum('sij,sj->si', self.Phi, x_prev,
+                          out=np.empty_like(x_prev) if out is None else out)
+        self.k += 1
+        # Squared norms: one pass, no sqrt; inf and NaN fail the <= test as well.
+        sq = np.einsum('si,si->s', x_new, x_new)
+        bad = ~(sq <= self._threshold_sq)
+        if bad.any() or self.diverged.any():
+            newly = bad & ~self.diverged
+            self.diverged_step[newly] = self.k
+            self.diverged |= newly
+            # The first state past the threshold is kept when finite (it shows the
+            # divergence); a non-finite one, or any later step, keeps the last value.
+            keep = self.diverged & ~(newly & np.isfinite(sq))
+            x_new[keep] = x_prev[keep]
+        self._x = x_new
+        return x_new, x_new @ self.K.T
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """The trajectories of ``S`` sample plants over ``steps`` steps.
+
+    Attributes
+    ----------
+    t
+        Times ``k * dt``, shape ``(steps + 1,)``.
+    x
+        States, ``(steps + 1, S, n)``; diverged plants hold their frozen value.
+    u
+        Inputs ``K x``, ``(steps + 1, S, m)``.
+    diverged
+        Per plant, whether it diverged, ``(S,)``.
+    diverged_step
+        Per plant, the first step past the threshold, -1 if never, ``(S,)``.
+    max_real_eig
+        Per plant, the largest real part of the closed-loop eigenvalues, ``(S,)``.
+    dt
+        The step, in seconds.
+    K
+        The gain simulated, ``m x n``.
+    """
+
+    t: FloatArray
+    x: FloatArray
+    u: FloatArray
+    diverged: NDArray[np.bool_]
+    diverged_step: NDArray[np.int64]
+    max_real_eig: FloatArray
+    dt: float
+    K: FloatArray
+
+    @property
+    def stable(self) -> NDArray[np.bool_]:
+        """Return, per plant, whether the closed loop is exponentially stable."""
+        return self.max_real_eig < 0
+
+    def cost(self, Q: Any, R: Any) -> FloatArray:
+        """Return each plant's ``∫ xᵀQx + uᵀRu dt`` (trapezoid), inf where it diverged."""
+        return cost_integral(self.t, self.x, self.u, Q, R, diverged=self.diverged)
+
+
+def simulate(model: UncertainModel, K: Any, deltas: Any, x0: Any, dt: float, steps: int,
+             divergence: float = 1e6) -> SimulationResult:
+    """Simulate ``S`` sample plants under gain ``K`` for ``steps`` exact steps.
+
+    Parameters
+    ----------
+    model, K, deltas, x0, dt, divergence
+        As for :class:`BatchSimulator`.
+    steps
+        Number of steps (>= 0); the result holds ``steps + 1`` samples, from ``t = 0``.
+
+    Returns
+    -------
+    SimulationResult
+        States, inputs, divergence flags and the per-plant stability verdict.
+
+    Raises
+    ------
+    ValueError
+        If an input has the wrong shape or value, naming the field.
+    """
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+        raise ValueError(f'steps must be an integer >= 0, got {steps!r}')
+    sim = BatchSimulator(model, K, deltas, x0, dt, divergence=divergence)
+    S, n = sim.samples, sim.n
+    x = np.empty((steps + 1, S, n))
+    x[0] = sim._x
+    for k in range(1, steps + 1):
+        sim.step(out=x[k])
+    u = x @ sim.K.T
+    return SimulationResult(
+        t=np.arange(steps + 1) * sim.dt, x=x, u=u, diverged=sim.diverged.copy(),
+        diverged_step=sim.diverged_step.copy(), max_real_eig=sim.max_real_eig,
+        dt=sim.dt, K=sim.K.copy())
+
+
+def cost_integral(t: Any, x: Any, u: Any, Q: Any, R: Any,
+                  diverged: Any = None) -> FloatArray:
+    """Return each plant's cost ``∫ xᵀQx + uᵀRu dt`` by the trapezoid rule.
+
+    Parameters
+    ----------
+    t
+        Sample times, shape ``(T,)``, increasing.
+    x, u
+        States ``(T, S, n)`` and inputs ``(T, S, m)``; ``(T, n)`` and ``(T, m)`` for one plant.
+    Q, R
+        Weights, ``n x n`` and ``m x m``.
+    diverged
+        Optional per-plant flags ``(S,)``; a diverged plant's cost is ``inf`` (its
+        recorded trajectory is frozen, so its integral would be meaningless).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(S,)``; a scalar for one plant given as ``(T, n)``.
+
+    Raises
+    ------
+    ValueError
+        If the shapes do not agree, naming the field.
+    """
+    tt = np.asarray(t, dtype=float)
+    X = np.asarray(x, dtype=float)
+    U = np.asarray(u, dtype=float)
+    single = X.ndim == 2
+    if single:
+        X, U = X[:, None, :], (U[:, None, :] if U.ndim == 2 else U)
+    if tt.ndim != 1 or tt.size < 1:
+        raise ValueError(f't must be a 1-d array of sample times, got shape {tt.shape}')
+    if tt.size > 1 and not np.all(np.diff(tt) > 0):
+        raise ValueError('t must be strictly increasing')
+    if X.ndim != 3 or X.shape[0] != tt.size:
+        raise ValueError(f'x must have shape ({tt.size}, S, n), got {np.shape(x)}')
+    T, S, n = X.shape
+    if U.ndim != 3 or U.shape[:2] != (T, S):
+        raise ValueError(f'u must have shape ({T}, {S}, m), got {np.shape(u)}')
+    m = U.shape[2]
+    Qc = check_shape(Q, n, n, 'Q')
+    Rc = check_shape(R, m, m, 'R')
+    integrand = (np.einsum('tsi,ij,tsj->ts', X, Qc, X, optimize=True)
+                 + np.einsum('tsi,ij,tsj->ts', U, Rc, U, optimize=True))
+    J = _trapezoid(integrand, tt, axis=0) if T > 1 else np.zeros(S)
+    if diverged is not None:
+        flags = np.asarray(diverged, dtype=bool)
+        if flags.shape != (S,):
+            raise ValueError(f'diverged must have shape ({S},), got {flags.shape}')
+        J = np.where(flags, np.inf, J)
+    return J[0] if single else J
