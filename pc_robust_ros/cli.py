@@ -351,6 +351,15 @@ def build_parser() -> argparse.ArgumentParser:
     _json_arg(p)
     p.set_defaults(func=cmd_analyze)
 
+    from . import figure_cli
+
+    p = sub.add_parser('figure', help="reproduce the paper's figure: PC against Monte Carlo",
+                       description="Reproduce the seed paper's figure: ||P*|| and tr Y* against "
+                       'problem size for PC orders and Monte-Carlo sample sizes, with the '
+                       'worst-case limit, solve times and certified mass.')
+    figure_cli.add_arguments(p)
+    p.set_defaults(func=figure_cli.run)
+
     p = sub.add_parser('demo', help='run the main job on the embedded F-16 default',
                        description=cmd_demo.__doc__)
     _params_arg(p, node=None)

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 BIN = Path(sys.prefix) / 'bin' / 'pc-robust'
-SUBCOMMANDS = ['model', 'demo']
+SUBCOMMANDS = ['model', 'synthesize', 'analyze', 'figure', 'demo']
 
 
 def run(*args, check=False):
