@@ -50,3 +50,17 @@ mc_synthesis:
 wc_synthesis:
   ros__parameters:
     method: worst_case
+
+# Sample-plant simulator: every gain above is run on the same 1000 plants drawn
+# from the model's density, from random initial states x0 ~ N(0, I), so that the
+# mean cost estimates E[tr P_Δ(K)] (the bound Theorem 3 minimises through tr P).
+f16_sim:
+  ros__parameters:
+    gain_topics: ['/pc_synthesis/gain', '/mc_synthesis/gain', '/wc_synthesis/gain']
+    samples: 1000
+    seed: 0
+    x0_mode: random
+    dt: 0.05
+    duration: 30.0
+    real_time_factor: 0.0
+    log_dir: runs

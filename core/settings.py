@@ -49,8 +49,13 @@ class Setting:
     read_only: bool = False
 
     def check(self, value: Any) -> Any:
-        """Return ``value`` converted to this setting's type, or raise ValueError."""
+        """Return ``value`` converted to this setting's type, or raise ValueError.
+
+        A setting whose default is None is optional: None or ``''`` leave it unset.
+        """
         t, name = self.type, self.name
+        if self.default is None and (value is None or value == ''):
+            return None
         if t == 'bool':
             if not isinstance(value, bool):
                 raise ValueError(f'{name} must be true or false, got {value!r}')
@@ -157,3 +162,33 @@ def resolve_settings(table: Sequence[Setting], params: Mapping[str, Any],
                 continue
             out[k] = check_setting(table, k, v)
     return out
+
+
+#: Settings of the simulator node ``f16_sim`` (it reads the model keys as well).
+SIM_SETTINGS: tuple[Setting, ...] = (
+    Setting('gain_topics', 'string_array', ['/pc_synthesis/gain', '/mc_synthesis/gain'],
+            'gain topics to follow (std_msgs/Float64MultiArray, rows x cols); each new gain '
+            'starts a run for that design'),
+    Setting('samples', 'integer', 1000, 'number of sample plants S_sim, drawn once and shared '
+            'by every design (common random numbers)', low=1, high=1_000_000),
+    Setting('seed', 'integer', 0, 'seed of the plant samples and random initial states',
+            low=0, high=2**63 - 1),
+    Setting('x0', 'double_array', None, 'initial state (n values); unset: all ones'),
+    Setting('x0_mode', 'string', 'fixed',
+            'fixed: every plant starts at x0; random: x0_s ~ N(x0, x0_cov)',
+            choices=('fixed', 'random')),
+    Setting('x0_cov', 'double_array', None, 'covariance of random initial states (n*n, '
+            'row-major); unset: identity'),
+    Setting('dt', 'double', 0.01, 'simulation step in seconds (exact discretisation)',
+            low=1e-9, high=1e6),
+    Setting('duration', 'double', 10.0, 'simulated seconds per run', low=1e-9, high=1e9),
+    Setting('publish_rate', 'double', 0.0,
+            'steps published per wall-clock second (0: use real_time_factor)', low=0.0,
+            high=1e6),
+    Setting('real_time_factor', 'double', 0.0,
+            'simulated seconds per wall-clock second (0: as fast as possible)', low=0.0,
+            high=1e6),
+    Setting('divergence', 'double', 1e6, 'a plant diverges when |x| exceeds this multiple '
+            'of |x0|', low=1.0 + 1e-12, high=1e300),
+    Setting('log_dir', 'string', 'runs', 'directory of the MCAP run logs ("" disables logging)'),
+)

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -41,22 +41,18 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from .core.config import (
-    MODEL_KEYS,
     ConfigError,
-    default_params_file,
     model_from_parameters,
-    read_parameters,
 )
 from .core.settings import SYNTHESIS_SETTINGS, check_setting
-from .messages import LATCHED, descriptor, matrix_to_msg, plain
+from .messages import LATCHED, matrix_to_msg, plain
+from .node_params import declare_parameters, model_parameters, proposed_model
 
 __all__ = ['SynthesisNode', 'main', 'solve_job']
 
 _SETTING_NAMES = {s.name for s in SYNTHESIS_SETTINGS}
 _DESIGN_KEYS = ('order', 'truncation', 'samples', 'seed', 'theorem', 'objective', 'decay_rate',
                 'maximize_decay', 'cost_bound', 'formulation', 'reduce', 'scenario_beta')
-# Parameters every rclpy node has; they belong to rclpy, not to this node's tables.
-_ROS_OWN = {'use_sim_time', 'start_type_description_service'}
 
 
 def solve_job(model_params: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any]:
@@ -82,10 +78,10 @@ class SynthesisNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('pc_synthesis', **kwargs)
-        self._declare()
+        declare_parameters(self, SYNTHESIS_SETTINGS)
         # Validate the start-up values as one set: a bad file stops the node here,
         # with the bad field named, before anything is advertised.
-        self._model_params = self._current_model_params()
+        self._model_params = model_parameters(self)
         self._model = model_from_parameters(self._model_params)
         self._settings = {s.name: check_setting(SYNTHESIS_SETTINGS, s.name,
                                                 plain(self.get_parameter(s.name).value))
@@ -117,45 +113,14 @@ class SynthesisNode(Node):
             f'inputs, {self._model.d} random parameters), method {self._settings["method"]}')
 
     # -- parameters ------------------------------------------------------------
-    def _declare(self) -> None:
-        defaults = read_parameters(default_params_file())
-        unknown = sorted(k for k in getattr(self, '_parameter_overrides', {})
-                         if k not in MODEL_KEYS and k not in _SETTING_NAMES
-                         and k not in _ROS_OWN and not k.startswith('qos_overrides.'))
-        if unknown:
-            raise ConfigError(f'unknown parameter {unknown[0]!r} for {self.get_name()}; known: '
-                              'model.* keys and ' + ', '.join(sorted(_SETTING_NAMES)))
-        for key, (_, text) in MODEL_KEYS.items():
-            default = defaults.get(key, '')
-            self.declare_parameter(key, default, ParameterDescriptor(
-                description=text, dynamic_typing=True))
-        for s in SYNTHESIS_SETTINGS:
-            self.declare_parameter(s.name, s.default, descriptor(s))
-
-    def _current_model_params(self) -> dict[str, Any]:
-        out = {}
-        for key in MODEL_KEYS:
-            v = plain(self.get_parameter(key).value)
-            if v not in ('', None):
-                out[key] = v
-        return out
-
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         """Judge a proposed set (only this node's names); never act here."""
-        proposed = dict(self._model_params)
-        model_changed = False
         try:
             for p in params:
-                if p.name in MODEL_KEYS:
-                    model_changed = True
-                    v = plain(p.value)
-                    if v in ('', None):
-                        proposed.pop(p.name, None)
-                    else:
-                        proposed[p.name] = v
-                elif p.name in _SETTING_NAMES:
+                if p.name in _SETTING_NAMES:
                     check_setting(SYNTHESIS_SETTINGS, p.name, plain(p.value))
-            if model_changed:
+            proposed = proposed_model(self._model_params, params)
+            if proposed is not None:
                 model_from_parameters(proposed)
         except (ConfigError, ValueError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
@@ -164,17 +129,13 @@ class SynthesisNode(Node):
     def _after_set(self, params: list[Parameter]) -> None:
         with self._state_lock:
             for p in params:
-                if p.name in MODEL_KEYS:
-                    v = plain(p.value)
-                    if v in ('', None):
-                        self._model_params.pop(p.name, None)
-                    else:
-                        self._model_params[p.name] = v
-                elif p.name in _SETTING_NAMES:
+                if p.name in _SETTING_NAMES:
                     self._settings[p.name] = check_setting(SYNTHESIS_SETTINGS, p.name,
                                                            plain(p.value))
-            if any(p.name in MODEL_KEYS for p in params):
-                self._model = model_from_parameters(self._model_params)
+            proposed = proposed_model(self._model_params, params)
+            if proposed is not None:
+                self._model_params = proposed
+                self._model = model_from_parameters(proposed)
                 self.get_logger().info(f'model changed: {self._model.hash}')
 
     # -- synthesis ---------------------------------------------------------------

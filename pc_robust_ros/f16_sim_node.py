@@ -1,0 +1,459 @@
+"""The simulator node: sample plants of the uncertain model under each gain, logged to MCAP.
+
+Interface
+---------
+- parameters: the ``model.*`` keys (the same model section as the synthesis
+  nodes) and :data:`pc_robust_ros.core.settings.SIM_SETTINGS`;
+- subscribes to every topic of ``gain_topics`` (latched), and to the ``report``
+  topic beside each; every new gain starts a run for that design;
+- publishes, per run: ``~/states`` (S x n, dims ``samples``/``states``, one message
+  per step), ``~/inputs`` (S x m), ``~/mean_square`` (sample mean of |x|^2),
+  ``~/run_info`` (latched JSON), ``~/samples`` (latched, the Δ draws, S x d) and
+  ``~/initial_state`` (latched, S x n);
+- logs each run to ``<log_dir>/<stamp>_<design>/`` (MCAP + rosbag2 metadata.yaml):
+  every published topic, the gain and the report received, and metadata records
+  with the model, the versions and the seed.
+
+Every gain is simulated on the *same* Δ draws and initial states (common random
+numbers), drawn once from ``seed``, so designs are compared on equal terms.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import sys
+import threading
+import time
+from array import array
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
+
+from . import __version__
+from .core.config import ConfigError, model_from_parameters
+from .core.runlog import (
+    FLOAT64,
+    FLOAT64_MULTIARRAY,
+    INPUT_LABELS,
+    STATE_LABELS,
+    STRING,
+    RunLogError,
+    RunWriter,
+    model_metadata,
+    versions_metadata,
+)
+from .core.settings import SIM_SETTINGS, check_setting
+from .core.simulate import BatchSimulator, draw_deltas, draw_initial_states
+from .messages import LATCHED, msg_to_matrix, plain
+from .node_params import declare_parameters, model_parameters, proposed_model
+
+__all__ = ['SimulatorNode', 'main', 'design_label']
+
+_SETTING_NAMES = {s.name for s in SIM_SETTINGS}
+# Settings a running node can take only at the next start: they fix the shared draws.
+_FIXED = {'samples', 'seed', 'x0', 'x0_mode', 'x0_cov', 'gain_topics'}
+#: States and inputs: reliable with a bounded queue (high rate, large messages).
+STATES_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+SAMPLE_LABELS = ('samples', 'parameters')
+
+
+def design_label(topic: str, report: dict[str, Any] | None) -> str:
+    """Return a run's design name: from the synthesis report when there is one."""
+    base = topic.strip('/').split('/')[0] if topic.strip('/') else 'design'
+    if not report:
+        return base
+    method = report.get('method')
+    if method == 'pc':
+        return f'pc_order{report.get("order")}'
+    if method == 'mc':
+        return f'mc_S{report.get("samples")}_seed{report.get("seed")}'
+    if method == 'worst_case':
+        return 'worst_case'
+    return base
+
+
+def _report_topic(gain_topic: str) -> str:
+    head, _, last = gain_topic.rpartition('/')
+    return f'{head}/report' if last == 'gain' else f'{gain_topic}_report'
+
+
+def _array_msg(M: np.ndarray, labels: tuple[str, str]) -> Float64MultiArray:
+    rows, cols = M.shape
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=labels[0], size=rows, stride=rows * cols),
+                      MultiArrayDimension(label=labels[1], size=cols, stride=cols)]
+    data = array('d')
+    data.frombytes(np.ascontiguousarray(M, dtype=float).tobytes())
+    msg.data = data
+    return msg
+
+
+@dataclass
+class _Run:
+    topic: str
+    K: np.ndarray
+    gain_msg: Float64MultiArray
+    received_ns: int
+
+
+class SimulatorNode(Node):
+    """Simulates sample plants under the gains it receives (default name ``f16_sim``)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('f16_sim', **kwargs)
+        declare_parameters(self, SIM_SETTINGS)
+        self._model_params = model_parameters(self)
+        self._model = model_from_parameters(self._model_params)
+        self._settings = {s.name: check_setting(SIM_SETTINGS, s.name,
+                                                plain(self.get_parameter(s.name).value))
+                          for s in SIM_SETTINGS}
+        self._deltas, self._x0 = self._draw()
+        self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._after_set)
+
+        self._lock = threading.Lock()
+        self._reports: dict[str, tuple[int, str]] = {}
+        self._queue: queue.Queue[_Run | None] = queue.Queue()
+        self._stop = threading.Event()
+        self._runs_done = 0
+        self._current: dict[str, Any] | None = None
+        self._last_run: dict[str, Any] | None = None
+        self._log_error: str | None = None
+        self._rejected: str | None = None
+
+        self._states_pub = self.create_publisher(Float64MultiArray, '~/states', STATES_QOS)
+        self._inputs_pub = self.create_publisher(Float64MultiArray, '~/inputs', STATES_QOS)
+        self._ms_pub = self.create_publisher(Float64, '~/mean_square', STATES_QOS)
+        self._info_pub = self.create_publisher(String, '~/run_info', LATCHED)
+        self._samples_pub = self.create_publisher(Float64MultiArray, '~/samples', LATCHED)
+        self._x0_pub = self.create_publisher(Float64MultiArray, '~/initial_state', LATCHED)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        group = MutuallyExclusiveCallbackGroup()
+        for topic in self._settings['gain_topics']:
+            self.create_subscription(Float64MultiArray, topic,
+                                     lambda msg, t=topic: self._on_gain(t, msg), LATCHED,
+                                     callback_group=group)
+            rt = _report_topic(topic)
+            self.create_subscription(String, rt, lambda msg, t=topic: self._on_report(t, msg),
+                                     LATCHED, callback_group=group)
+        self.create_timer(1.0, self._publish_diagnostics,
+                          callback_group=MutuallyExclusiveCallbackGroup())
+        self._worker = threading.Thread(target=self._work, name='f16_sim-runs', daemon=True)
+        self._worker.start()
+        st = self._settings
+        self.get_logger().info(
+            f'ready: model {self._model.hash}, {st["samples"]} plants (seed {st["seed"]}), '
+            f'dt {st["dt"]:g} s, {self.steps} steps per run; following '
+            + ', '.join(st['gain_topics']))
+
+    # -- parameters ------------------------------------------------------------
+    @property
+    def steps(self) -> int:
+        """Return the number of steps of a run, ``duration / dt``."""
+        return max(1, int(round(self._settings['duration'] / self._settings['dt'])))
+
+    def _draw(self) -> tuple[np.ndarray, np.ndarray]:
+        st = self._settings
+        n = self._model.n
+        rng = np.random.default_rng(st['seed'])
+        deltas = draw_deltas(rng, self._model, st['samples'])
+        x0 = st['x0'] if st['x0'] is not None else np.ones(n)
+        if len(x0) != n:
+            raise ConfigError(f'x0 must have {n} entries (one per state), got {len(x0)}')
+        cov = None
+        if st['x0_cov'] is not None:
+            if len(st['x0_cov']) != n * n:
+                raise ConfigError(f'x0_cov must have {n}x{n} = {n * n} entries, got '
+                                  f'{len(st["x0_cov"])}')
+            cov = np.reshape(st['x0_cov'], (n, n))
+        try:
+            x0s = draw_initial_states(rng, st['samples'], n, st['x0_mode'], x0, cov)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        return deltas, x0s
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        try:
+            for p in params:
+                if p.name in _FIXED or (p.name.startswith('model.')):
+                    return SetParametersResult(
+                        successful=False, reason=f'{p.name} fixes the shared plant draws; '
+                        'set it in the parameter file and restart the node')
+                if p.name in _SETTING_NAMES:
+                    check_setting(SIM_SETTINGS, p.name, plain(p.value))
+            if proposed_model(self._model_params, params) is not None:
+                raise ValueError('the model is fixed while the node runs')
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _after_set(self, params: list[Parameter]) -> None:
+        with self._lock:
+            for p in params:
+                if p.name in _SETTING_NAMES:
+                    self._settings[p.name] = check_setting(SIM_SETTINGS, p.name, plain(p.value))
+
+    # -- gains -------------------------------------------------------------------
+    def _on_report(self, topic: str, msg: String) -> None:
+        with self._lock:
+            self._reports[topic] = (self.get_clock().now().nanoseconds, msg.data)
+
+    def _on_gain(self, topic: str, msg: Float64MultiArray) -> None:
+        try:
+            K = msg_to_matrix(msg, shape=(self._model.m, self._model.n))
+        except ValueError as exc:
+            reason = f'gain on {topic} rejected, no run started: {exc}'
+            self.get_logger().error(reason)
+            with self._lock:
+                self._rejected = reason
+            self._publish_diagnostics()
+            return
+        self._queue.put(_Run(topic, K, msg, self.get_clock().now().nanoseconds))
+
+    def _report_for(self, run: _Run, wait_s: float = 1.0) -> tuple[dict[str, Any] | None, str]:
+        """Return the synthesis report latched beside the gain, when it matches the gain."""
+        end = time.monotonic() + wait_s
+        while True:
+            with self._lock:
+                entry = self._reports.get(run.topic)
+            if entry is not None:
+                try:
+                    rep = json.loads(entry[1])
+                    if rep.get('K') is not None and np.allclose(rep['K'], run.K, rtol=1e-12,
+                                                                atol=0.0):
+                        return rep, entry[1]
+                except (ValueError, TypeError):
+                    pass
+            if time.monotonic() >= end or self._stop.is_set():
+                return None, ''
+            time.sleep(0.02)
+
+    # -- runs --------------------------------------------------------------------
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            try:
+                run = self._queue.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if run is None:
+                break
+            try:
+                self._simulate(run)
+            except Exception as exc:  # noqa: BLE001 - one bad run must not end the node
+                if self._stop.is_set():
+                    break
+                self.get_logger().error(f'run for {run.topic} failed: {type(exc).__name__}: '
+                                        f'{exc}')
+
+    def _open_log(self, design: str, info: dict[str, Any]) -> RunWriter | None:
+        log_dir = self._settings['log_dir']
+        if not log_dir:
+            return None
+        try:
+            writer = RunWriter(log_dir, design, metadata={
+                'model': model_metadata(self._model), 'versions': {
+                    **versions_metadata(), 'pc_robust_ros': __version__},
+                'seed': {'seed': str(self._settings['seed']),
+                         'samples': str(self._settings['samples'])},
+                'run': {k: json.dumps(v) for k, v in info.items()}})
+            name = self.get_fully_qualified_name()
+            for topic, kind, qos, labels in (
+                    (f'{name}/states', FLOAT64_MULTIARRAY, 'reliable', STATE_LABELS),
+                    (f'{name}/inputs', FLOAT64_MULTIARRAY, 'reliable', INPUT_LABELS),
+                    (f'{name}/mean_square', FLOAT64, 'reliable', None),
+                    (f'{name}/run_info', STRING, 'latched', None),
+                    (f'{name}/samples', FLOAT64_MULTIARRAY, 'latched', SAMPLE_LABELS),
+                    (f'{name}/initial_state', FLOAT64_MULTIARRAY, 'latched', STATE_LABELS),
+                    (info['gain_topic'], FLOAT64_MULTIARRAY, 'latched', ('rows', 'cols')),
+                    (_report_topic(info['gain_topic']), STRING, 'latched', None)):
+                writer.add_topic(topic, kind, qos=qos, labels=labels)
+        except RunLogError as exc:
+            self._logging_failed(exc)
+            return None
+        return writer
+
+    def _logging_failed(self, exc: RunLogError) -> None:
+        msg = f'run logging failed, simulation goes on unlogged: {exc}'
+        self.get_logger().error(msg)
+        with self._lock:
+            self._log_error = msg
+        self._publish_diagnostics()
+
+    def _simulate(self, run: _Run) -> None:
+        report, report_text = self._report_for(run)
+        with self._lock:
+            st = dict(self._settings)
+        design = design_label(run.topic, report)
+        steps = self.steps
+        sim = BatchSimulator(self._model, run.K, self._deltas, self._x0, st['dt'],
+                             st['divergence'])
+        start = self.get_clock().now()
+        run_id = f'{start.nanoseconds // 1_000_000}_{design}'
+        info = {'run_id': run_id, 'design': design, 'gain_topic': run.topic,
+                'gain': run.K.tolist(), 'seed': st['seed'], 'samples': st['samples'],
+                'dt': st['dt'], 'steps': steps, 'duration': steps * st['dt'],
+                'model_hash': self._model.hash, 'start_stamp_ns': start.nanoseconds,
+                'x0_mode': st['x0_mode'], 'report_topic': _report_topic(run.topic),
+                'has_report': report is not None}
+        writer = self._open_log(design, info)
+        if writer is not None:
+            info['log_path'] = str(writer.path)
+        name = self.get_fully_qualified_name()
+        with self._lock:
+            self._current = {'design': design, 'run_id': run_id, 'step': 0, 'steps': steps}
+
+        def log(fn: str, topic: str, *args: Any, t_ns: int) -> None:
+            nonlocal writer
+            if writer is None:
+                return
+            try:
+                getattr(writer, fn)(topic, *args, log_time_ns=t_ns, publish_time_ns=t_ns)
+            except RunLogError as exc:
+                self._logging_failed(exc)
+                writer.close()
+                writer = None
+
+        path = None
+        try:
+            self._run_steps(run, report, report_text, sim, st, info, steps, log, name, start)
+        finally:
+            # Whatever happened (a stop, a failed publish), finish the file properly.
+            if writer is not None:
+                try:
+                    writer.close()
+                    path = str(writer.path)
+                except RunLogError as exc:
+                    self._logging_failed(exc)
+        summary = {'design': design, 'run_id': run_id, 'steps': sim.k, 'log': path,
+                   'stable_fraction': float(np.mean(sim.max_real_eig < 0)),
+                   'diverged': int(sim.diverged.sum()),
+                   'final_mean_square': float(np.mean(np.sum(sim.x ** 2, axis=1)))}
+        with self._lock:
+            self._current = None
+            self._last_run = summary
+            self._runs_done += 1
+        self.get_logger().info(
+            f'run {run_id}: {sim.k} steps, {100 * summary["stable_fraction"]:.1f}% of plants '
+            f'stable, {summary["diverged"]} diverged' + (f', logged to {path}' if path else ''))
+        self._publish_diagnostics()
+
+    def _run_steps(self, run: _Run, report: dict[str, Any] | None, report_text: str,
+                   sim: BatchSimulator, st: dict[str, Any], info: dict[str, Any], steps: int,
+                   log: Any, name: str, start: Any) -> None:
+        now = start.nanoseconds
+        info_text = json.dumps(info)
+        self._info_pub.publish(String(data=info_text))
+        self._samples_pub.publish(_array_msg(self._deltas, SAMPLE_LABELS))
+        self._x0_pub.publish(_array_msg(self._x0, STATE_LABELS))
+        log('write_matrix', run.topic, run.K, t_ns=run.received_ns)
+        if report is not None:
+            log('write_string', _report_topic(run.topic), report_text, t_ns=run.received_ns)
+        log('write_string', f'{name}/run_info', info_text, t_ns=now)
+        log('write_matrix', f'{name}/samples', self._deltas, t_ns=now)
+        log('write_matrix', f'{name}/initial_state', self._x0, t_ns=now)
+        period = 0.0
+        if st['publish_rate'] > 0:
+            period = 1.0 / st['publish_rate']
+        elif st['real_time_factor'] > 0:
+            period = st['dt'] / st['real_time_factor']
+        t_wall = time.monotonic()
+        for k in range(1, steps + 1):
+            if self._stop.is_set():
+                break
+            x, u = sim.step()
+            ms = float(np.mean(np.sum(x * x, axis=1)))
+            now = self.get_clock().now().nanoseconds
+            self._states_pub.publish(_array_msg(x, STATE_LABELS))
+            self._inputs_pub.publish(_array_msg(u, INPUT_LABELS))
+            self._ms_pub.publish(Float64(data=ms))
+            log('write_matrix', f'{name}/states', x, t_ns=now)
+            log('write_matrix', f'{name}/inputs', u, t_ns=now)
+            log('write_float64', f'{name}/mean_square', ms, t_ns=now)
+            if k % 100 == 0:
+                with self._lock:
+                    if self._current is not None:
+                        self._current['step'] = k
+            if period > 0:
+                t_wall += period
+                delay = t_wall - time.monotonic()
+                if delay > 0:
+                    self._stop.wait(delay)
+
+    # -- diagnostics ----------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        with self._lock:
+            cur, last = self._current, self._last_run
+            log_error, rejected, done = self._log_error, self._rejected, self._runs_done
+        st = DiagnosticStatus(name=f'{self.get_name()}: simulation',
+                              hardware_id=self._model.hash)
+        if log_error:
+            st.level, st.message = DiagnosticStatus.ERROR, log_error
+        elif rejected:
+            st.level, st.message = DiagnosticStatus.WARN, rejected
+        else:
+            st.level = DiagnosticStatus.OK
+            st.message = (f'running {cur["design"]}' if cur else f'{done} runs done')
+        values: dict[str, Any] = {'runs_done': done, 'queued': self._queue.qsize(),
+                                  'log_dir': self._settings['log_dir']}
+        if cur:
+            values.update({'current_design': cur['design'], 'current_step': cur['step'],
+                           'steps': cur['steps']})
+        if last:
+            values.update({f'last_{k}': v for k, v in last.items()})
+        st.values = [KeyValue(key=k, value='' if v is None else str(v)) for k, v in values.items()]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        try:
+            self._diag_pub.publish(arr)
+        except Exception:  # noqa: BLE001, S110 - the context is shutting down
+            pass
+
+    def close(self) -> None:
+        """Stop the current run and finish its log file."""
+        self._stop.set()
+        self._queue.put(None)
+        self._worker.join(timeout=30)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until SIGINT or SIGTERM; exit 0 on a clean stop, 2 on bad parameters."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = SimulatorNode()
+        except (ConfigError, ValueError, ParameterException) as exc:
+            print(f'f16_sim_node: error: {exc}', file=sys.stderr)
+            return 2
+        executor = MultiThreadedExecutor(num_threads=3)
+        executor.add_node(node)
+        try:
+            executor.spin()
+        finally:
+            node.close()
+            executor.shutdown(timeout_sec=10.0)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
+
