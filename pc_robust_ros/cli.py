@@ -360,6 +360,13 @@ def build_parser() -> argparse.ArgumentParser:
     figure_cli.add_arguments(p)
     p.set_defaults(func=figure_cli.run)
 
+    from . import replay
+
+    p = sub.add_parser('replay', help='republish a logged run into ROS 2 (no rosbag2 needed)',
+                       description=replay.__doc__.splitlines()[0].rstrip('.') + '.')
+    replay.add_arguments(p)
+    p.set_defaults(func=replay.run)
+
     p = sub.add_parser('demo', help='run the main job on the embedded F-16 default',
                        description=cmd_demo.__doc__)
     _params_arg(p, node=None)
