@@ -28,6 +28,8 @@ __all__ = ['BlockGroup', 'SDP', 'SolveOutcome', 'solve_sdp', 'sym_basis', 'svec_
 FloatArray = NDArray[np.float64]
 
 STATUSES = ('optimal', 'infeasible', 'unbounded', 'inaccurate', 'failed')
+#: Blocks larger than this make Clarabel decompose the PSD cones (chordal sparsity).
+CHORDAL_MIN_SIZE = 24
 
 
 @lru_cache(maxsize=64)
@@ -190,10 +192,11 @@ def _solve_clarabel(sdp: SDP, time_limit: float) -> SolveOutcome:
     st = clarabel.DefaultSettings()
     st.verbose = False
     st.time_limit = time_limit
-    # Chordal decomposition (Clarabel's default) splits the large, sparse coupled
-    # and dense Galerkin blocks into cliques: orders of magnitude faster there,
-    # and measured to keep every F-16 design at 'Solved'.
-    st.chordal_decomposition_enable = True
+    # Chordal decomposition splits the large, sparse coupled and dense Galerkin
+    # blocks into cliques: orders of magnitude faster there. On the small blocks of
+    # the split forms it gains nothing and costs accuracy (1e-7 instead of 1e-8 in
+    # tr Y, measured on the F-16), so it is used for large blocks only.
+    st.chordal_decomposition_enable = max(g.size for g in sdp.groups) > CHORDAL_MIN_SIZE
     P = sp.csc_matrix((sdp.nvar, sdp.nvar))
     t0 = time.perf_counter()
     try:

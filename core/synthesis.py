@@ -433,38 +433,46 @@ def _solve_chain(build: Any, scalings: list[Scaling], solver: str
                  ) -> tuple[SolveOutcome, Scaling, SDP, _Vars, list[str], float]:
     """Solve with a chain of attempts; stop at the first optimal (or infeasible) answer.
 
-    Clarabel in the best coordinates first; then cvxopt, an independent
-    interior-point solver that copes better with the degenerate optima of many
-    nearly redundant blocks (unreduced sample sets); then both again in
-    coordinates re-centred on the best approximate solution, for problems whose
-    solution lies far from the nominal one (large decay rates). With one solver
-    named, only that solver is used.
+    1. Clarabel in the best coordinates;
+    2. cvxopt, an independent interior-point solver that copes better with the
+       degenerate optima of many nearly redundant blocks (unreduced sample sets),
+       in each set of coordinates;
+    3. both again in coordinates re-centred on Clarabel's approximate solution,
+       for problems whose solution lies far from the nominal one (large decay rates).
+
+    With one solver named, only that solver is used, in every set of coordinates.
     """
     if solver not in ('auto', 'clarabel', 'cvxopt'):
         raise ValueError(f"solver must be 'auto', 'clarabel' or 'cvxopt', got {solver!r}")
-    names = ['clarabel', 'cvxopt'] if solver == 'auto' else [solver]
     log: list[str] = []
     total = 0.0
     first = None
     seed = None
-    for stage in range(2):
-        if stage == 0:
-            sc_list = [scalings[0]]
+
+    def attempts() -> Any:
+        if solver == 'auto':
+            yield 'clarabel', scalings[0]
+            for sc in scalings:
+                yield 'cvxopt', sc
         else:
-            rec = _recentred(*seed) if seed is not None else None
-            sc_list = [rec] if rec is not None else scalings[1:2]
-        for sc in sc_list:
-            for name in names:
-                sdp, V = build(sc)
-                out = solve_sdp(sdp, name)
-                total += out.solve_time_s
-                log.append(f'{name} ({sc.name} scaling): {out.status} [{out.detail}]')
-                if out.status in ('optimal', 'infeasible'):
-                    return out, sc, sdp, V, log, total
-                if first is None:
-                    first = (out, sc, sdp, V)
-                if seed is None and out.x is not None and name == 'clarabel':
-                    seed = (sc, out, V)
+            for sc in scalings:
+                yield solver, sc
+        rec = _recentred(*seed) if seed is not None else None
+        if rec is not None:
+            for name in (('clarabel', 'cvxopt') if solver == 'auto' else (solver,)):
+                yield name, rec
+
+    for name, sc in attempts():
+        sdp, V = build(sc)
+        out = solve_sdp(sdp, name)
+        total += out.solve_time_s
+        log.append(f'{name} ({sc.name} scaling): {out.status} [{out.detail}]')
+        if out.status in ('optimal', 'infeasible'):
+            return out, sc, sdp, V, log, total
+        if first is None:
+            first = (out, sc, sdp, V)
+        if seed is None and out.x is not None and name == 'clarabel':
+            seed = (sc, out, V)
     assert first is not None
     return (*first, log, total)
 
