@@ -109,7 +109,31 @@ def hull_vertices(g: FloatArray) -> tuple[NDArray[np.intp], str]:
     note = 'convex hull vertices'
     if rank < g.shape[1]:
         note += f' (points span {rank} of {g.shape[1]} dimensions)'
-    return np.sort(hull.vertices), note
+    return _drop_flat_vertices(z, np.sort(hull.vertices)), note
+
+
+def _drop_flat_vertices(z: FloatArray, idx: NDArray[np.intp]) -> NDArray[np.intp]:
+    """Drop "vertices" that lie on the hull of the others within rounding.
+
+    Qhull keeps a point that sits on an edge of a grid up to rounding error (the
+    joint eigenvalues of the Galerkin matrices are exact only to ~1e-16); such a
+    point adds a redundant block. Keeping it would still be exact, just slower.
+    """
+    tol = 1e-10 * max(float(np.abs(z).max()), 1.0)
+    keep = list(idx)
+    changed = True
+    while changed and len(keep) > z.shape[1] + 1:
+        changed = False
+        for v in list(keep):
+            rest = [i for i in keep if i != v]
+            try:
+                h = ConvexHull(z[rest])
+            except QhullError:
+                continue
+            if np.all(h.equations[:, :-1] @ z[v] + h.equations[:, -1] <= tol):
+                keep.remove(v)
+                changed = True
+    return np.array(sorted(keep), dtype=np.intp)
 
 
 def reduce_points(points: PointSet) -> tuple[PointSet, dict[str, Any]]:

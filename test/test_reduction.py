@@ -1,0 +1,94 @@
+"""Exact hull reduction, the certified region and its mass, and the scenario bound."""
+
+import numpy as np
+import pytest
+from models import flat_model, two_parameter_f16
+
+from pc_robust_ros.core.region import hull_vertices, scenario_epsilon
+from pc_robust_ros.core.synthesis import sample_parameters, synthesize
+
+
+@pytest.mark.parametrize(('method', 'kw'), [('pc', {'order': 5}), ('pc', {'order': 20}),
+                                            ('mc', {'samples': 200, 'seed': 3})])
+def test_f16_reduced_against_full(f16, method, kw):
+    red = synthesize(f16, method, **kw)
+    full = synthesize(f16, method, reduce=False, **kw)
+    assert red.status == full.status == 'optimal'
+    assert red.trace_y == pytest.approx(full.trace_y, rel=1e-7)
+    assert red.blocks['count'] == 2 and red.blocks['hull_vertices'] == 2
+    assert red.blocks['points'] == full.blocks['count'] == full.blocks['points']
+    assert full.blocks['reduced'] is False and red.blocks['reduced'] is True
+
+
+def test_f16_mc_2000_reduced_against_full(f16):
+    red = synthesize(f16, 'mc', samples=2000, seed=11)
+    # The full problem has 2000 nearly redundant blocks; cvxopt solves it directly.
+    full = synthesize(f16, 'mc', samples=2000, seed=11, reduce=False, solver='cvxopt',
+                      verify=False, worst_case_reference=False)
+    assert red.blocks == {**red.blocks, 'points': 2000, 'hull_vertices': 2, 'count': 2}
+    assert full.status == 'optimal' and full.blocks['count'] == 2000
+    assert red.trace_y == pytest.approx(full.trace_y, rel=1e-7)
+
+
+def test_tensor_grid_reduces_to_its_four_corners(f16):
+    model = two_parameter_f16(f16)
+    red = synthesize(model, 'pc', order=3, truncation='tensor')
+    full = synthesize(model, 'pc', order=3, truncation='tensor', reduce=False)
+    assert red.blocks['points'] == 16 and red.blocks['hull_vertices'] == 4
+    assert red.trace_y == pytest.approx(full.trace_y, rel=1e-7)
+    # The box spanned by the extreme Gauss nodes; its mass is the product of intervals.
+    assert red.certified_region['kind'] == 'box' and red.certified_region['mass_method'] == 'exact'
+    lam = 0.8611363115940526  # largest 4-point Gauss-Legendre node
+    assert red.certified_mass == pytest.approx(lam * lam, rel=1e-12)
+
+
+def test_mc_in_two_dimensions_reduces_to_the_hull(f16):
+    model = two_parameter_f16(f16)
+    red = synthesize(model, 'mc', samples=300, seed=2)
+    full = synthesize(model, 'mc', samples=300, seed=2, reduce=False, verify=False,
+                      worst_case_reference=False)
+    idx, _ = hull_vertices(sample_parameters(model, 300, 2))
+    assert red.blocks['hull_vertices'] == idx.size < 30
+    assert red.trace_y == pytest.approx(full.trace_y, rel=1e-7)
+    assert red.certified_region['kind'] == 'hull' and 'sample' in \
+        red.certified_region['mass_method']
+    assert 0.9 < red.certified_mass < 1.0
+
+
+@pytest.mark.parametrize(('order', 'lam'), [(1, 0.57735), (5, 0.93247), (20, 0.99375)])
+def test_certified_mass_of_pc_is_the_extreme_node(f16, order, lam):
+    r = synthesize(f16, 'pc', order=order)
+    assert r.certified_mass == pytest.approx(lam, abs=1e-5)
+    assert r.certified_region['kind'] == 'interval'
+    assert r.certified_region['bounds'][0] == pytest.approx([-lam, lam], abs=1e-5)
+
+
+def test_certified_mass_of_mc_is_the_sample_range(f16):
+    for S, seed in ((10, 1), (200, 0), (2000, 5)):
+        r = synthesize(f16, 'mc', samples=S, seed=seed, verify=False)
+        d = sample_parameters(f16, S, seed)
+        assert r.certified_mass == pytest.approx((d.max() - d.min()) / 2, rel=1e-12)
+        assert r.scenario_epsilon == pytest.approx(scenario_epsilon(25, S, 1e-6))
+
+
+def test_scenario_epsilon():
+    assert scenario_epsilon(25, 2000, 1e-6) == pytest.approx(0.0279, abs=5e-4)
+    for S, eps in ((200, 0.259), (500, 0.109), (1000, 0.055)):  # NUMERICS.md §7
+        assert scenario_epsilon(25, S, 1e-6) == pytest.approx(eps, abs=1e-3)
+    assert scenario_epsilon(25, 20, 1e-6) == 1.0
+    with pytest.raises(ValueError, match='scenario_beta'):
+        scenario_epsilon(25, 100, 0.0)
+
+
+def test_no_reduction_for_coupled_or_non_affine(f16):
+    model = two_parameter_f16(f16)
+    r = synthesize(model, 'pc', order=2)  # total degree, d = 2: coupled
+    assert r.formulation == 'coupled' and r.blocks['reduced'] is False
+    assert 'not applicable' in r.blocks['reduction']
+    assert r.certified_region['kind'] == 'nodes' and r.certified_mass == 0.0
+    assert 'do not commute' in r.certified_region['description']
+    # d and d**2 both present: the Galerkin matrices do not commute either.
+    nonaff = flat_model([['-1 + 0.3*d + 0.2*d**2', '1'], ['0', '-2']], [[0.0], [1.0]],
+                        np.eye(2), [[1.0]])
+    r = synthesize(nonaff, 'pc', order=4)
+    assert r.formulation == 'coupled' and r.blocks['reduced'] is False
