@@ -98,33 +98,38 @@ class Density:
     def __str__(self) -> str:
         return self.spec()
 
+    @cached_property
+    def _dist(self) -> st.rv_continuous:
+        # Freezing a scipy distribution costs about a millisecond: do it once.
+        return self._frozen
+
     def pdf(self, x: FloatArray | float) -> FloatArray:
         """Evaluate the probability density."""
-        return self._frozen.pdf(x)
+        return self._dist.pdf(x)
 
     def cdf(self, x: FloatArray | float) -> FloatArray:
         """Evaluate the cumulative distribution."""
-        return self._frozen.cdf(x)
+        return self._dist.cdf(x)
 
     def ppf(self, q: FloatArray | float) -> FloatArray:
         """Evaluate the quantile function (inverse of the cdf)."""
-        return self._frozen.ppf(q)
+        return self._dist.ppf(q)
 
     def sample(self, rng: np.random.Generator, size: int) -> FloatArray:
         """Draw ``size`` samples with the given generator."""
-        return np.asarray(self._frozen.rvs(size=size, random_state=rng), dtype=float)
+        return np.asarray(self._dist.rvs(size=size, random_state=rng), dtype=float)
 
     def mean(self) -> float:
         """Return the mean."""
-        return float(self._frozen.mean())
+        return float(self._dist.mean())
 
     def var(self) -> float:
         """Return the variance."""
-        return float(self._frozen.var())
+        return float(self._dist.var())
 
     def moment(self, k: int) -> float:
         """Return the raw moment ``E[x**k]``."""
-        return float(self._frozen.moment(k))
+        return float(self._dist.moment(k))
 
 
 def _fmt(v: float) -> str:
@@ -417,16 +422,16 @@ class TruncatedNormal(_Discretised):
         return st.truncnorm(za, zb, loc=self.mu, scale=self.sigma)
 
     def pdf(self, x: FloatArray | float) -> FloatArray:
-        return self._frozen.pdf(x)
+        return self._dist.pdf(x)
 
     def moment(self, k: int) -> float:
-        return float(self._frozen.moment(k))
+        return float(self._dist.moment(k))
 
     def mean(self) -> float:
-        return float(self._frozen.mean())
+        return float(self._dist.mean())
 
     def var(self) -> float:
-        return float(self._frozen.var())
+        return float(self._dist.var())
 
 
 @dataclass(frozen=True)

@@ -307,12 +307,17 @@ class UncertainModel:
 
     def mean_point(self) -> FloatArray:
         """Return E[Δ], shape ``(d,)``."""
-        return np.array([p.density.mean() for p in self.parameters])
+        return self._nominal[0].copy()
 
     def nominal(self) -> tuple[FloatArray, FloatArray]:
         """Return A and B at the mean of Δ."""
-        A, B = self.matrices(self.mean_point()[None, :])
-        return A[0], B[0]
+        return self._nominal[1].copy(), self._nominal[2].copy()
+
+    @cached_property
+    def _nominal(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        mean = np.array([p.density.mean() for p in self.parameters])
+        A, B = self.matrices(mean[None, :])
+        return mean, A[0], B[0]
 
     # -- identity -------------------------------------------------------------
     def to_parameters(self) -> dict[str, Any]:

@@ -135,12 +135,24 @@ def _riccati(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray) -> Floa
     return 0.5 * (P + P.T)
 
 
+_SCALINGS: dict[tuple[str, str, float], list[Scaling]] = {}
+
+
 def _scalings(model: UncertainModel, objective: str, alpha: float = 0.0) -> list[Scaling]:
-    """Return the coordinate changes to try, best first.
+    """Return the coordinate changes to try, best first (cached per model).
 
     They come from the nominal problem with the decay rate imposed, whose
     solution is the Riccati solution for A_0 + (alpha / 2) I.
     """
+    key = (model.hash, objective, float(alpha))
+    if key not in _SCALINGS:
+        if len(_SCALINGS) > 256:
+            _SCALINGS.pop(next(iter(_SCALINGS)))
+        _SCALINGS[key] = _compute_scalings(model, objective, alpha)
+    return _SCALINGS[key]
+
+
+def _compute_scalings(model: UncertainModel, objective: str, alpha: float) -> list[Scaling]:
     A0, B0 = model.nominal()
     R = model.R
     try:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import os
 import sys
 import threading
 import time
@@ -141,6 +142,11 @@ class SynthesisNode(Node):
     # -- synthesis ---------------------------------------------------------------
     @staticmethod
     def _new_pool() -> ProcessPoolExecutor:
+        # The worker's matrices are small: BLAS threads only contend with the node's
+        # executor and DDS threads for the cores (measured: slower, and erratic).
+        # The spawned child reads these when it imports numpy.
+        for var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+            os.environ.setdefault(var, '1')
         # 'spawn': never fork a process that runs DDS threads.
         pool = ProcessPoolExecutor(max_workers=1,
                                    mp_context=multiprocessing.get_context('spawn'))
