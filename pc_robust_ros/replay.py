@@ -30,6 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--delay', type=float, default=1.0,
                    help='seconds to wait after creating the publishers, so that subscribers '
                         'discover them (default 1)')
+    p.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='SECONDS',
+                   help='before starting, wait up to SECONDS until every replayed topic has '
+                        'a subscriber (default 0: do not wait)')
 
 
 def qos_of(entries: tuple[dict[str, Any], ...]) -> Any:
@@ -91,6 +94,10 @@ def run(args: argparse.Namespace) -> int:
         print(f'replaying {len(messages)} messages on {len(pubs)} topics from {reader.path} '
               f'at rate {args.rate:g}', file=sys.stderr)
         time.sleep(max(args.delay, 0.0))
+        end = time.monotonic() + max(args.wait_for_subscribers, 0.0)
+        while time.monotonic() < end and any(p.get_subscription_count() == 0
+                                             for p in pubs.values()):
+            time.sleep(0.05)
         t0 = messages[0][0]
         while True:
             start = time.monotonic()

@@ -67,7 +67,8 @@ def test_replay_into_another_process(ros, tmp_path):
         node.create_subscription(kind, topic, lambda data, t=topic: got[t].append(data), qos,
                                  raw=True)
     proc = subprocess.Popen([str(Path(sys.prefix) / 'bin' / 'pc-robust'), 'replay', str(run_dir),
-                             '--rate', '1', '--delay', '2'], stdout=subprocess.PIPE,
+                             '--rate', '1', '--delay', '0.5', '--wait-for-subscribers', '30'],
+                            stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
         end = time.monotonic() + 30
