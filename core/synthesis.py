@@ -830,6 +830,9 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
     verification['lmi'] = ('theorem 3 (cost)' if lmi == 'cost' else 'theorem 2 (decay)')
     verification['objective'] = objective if lmi == 'cost' else None
     verification['trace_p'] = float(np.trace(P))
+    if method == 'mc':
+        verification['scenario_beta'] = scenario_beta
+        verification['scenario_decision_variables'] = zeta
     if notes:
         verification['warnings'] = notes
 

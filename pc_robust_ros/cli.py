@@ -129,13 +129,10 @@ def cmd_model(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """Run the main job on the embedded F-16 default."""
-    path = _params_file(args)
-    params = read_parameters(path, 'pc_synthesis')
-    order = int(params.get('order', 5))
-    print(f'== pc-robust demo: the F-16 model of {path.name} ==')
-    _print_model_report(_model_report(path, 'pc_synthesis', order, 'total'))
-    return 0
+    """Run the main job on the embedded F-16 default: ROS nodes, runs, comparison."""
+    from .demo import run_demo
+
+    return run_demo(_params_file(args).resolve(), args.runs, args.timeout)
 
 
 # -- synthesize / analyze -------------------------------------------------------------
@@ -235,8 +232,11 @@ def print_result(r: SynthesisResult, model: Any, what: str) -> None:
         print(f'  certified     {where}{cr.get("description")}{mass} '
               f'({cr.get("mass_method")})')
     if r.scenario_epsilon is not None:
-        print(f'  scenario      violation probability <= {r.scenario_epsilon:.4g} '
-              f'with confidence 1 - beta (Calafiore-Campi)')
+        beta = v.get('scenario_beta')
+        conf = f'1 - {beta:g}' if beta is not None else '1 - beta'
+        print(f'  scenario      P(a new plant violates the LMI) <= {r.scenario_epsilon:.4g} '
+              f'with confidence {conf} (Calafiore-Campi, {v.get("scenario_decision_variables")}'
+              ' decision variables)')
     if r.worst_case_gap is not None:
         print(f'  worst case    {100 * r.worst_case_gap:.4g}% less conservative than the '
               'worst-case (vertex) design')
@@ -370,6 +370,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser('demo', help='run the main job on the embedded F-16 default',
                        description=cmd_demo.__doc__)
     _params_arg(p, node=None)
+    p.add_argument('--runs', type=Path, default=Path('runs'),
+                   help='directory of the run logs and the comparison (default: runs)')
+    p.add_argument('--timeout', type=float, default=150.0,
+                   help='seconds allowed for the whole demo (default 150)')
     p.set_defaults(func=cmd_demo)
     return parser
 
