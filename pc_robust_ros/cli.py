@@ -360,6 +360,14 @@ def build_parser() -> argparse.ArgumentParser:
     figure_cli.add_arguments(p)
     p.set_defaults(func=figure_cli.run)
 
+    from . import compare_cli
+
+    p = sub.add_parser('compare', help='compare the logged runs of several designs',
+                       description=compare_cli.__doc__.strip().splitlines()[0]
+                       if compare_cli.__doc__ else None)
+    compare_cli.add_arguments(p)
+    p.set_defaults(func=compare_cli.run)
+
     from . import replay
 
     p = sub.add_parser('replay', help='republish a logged run into ROS 2 (no rosbag2 needed)',

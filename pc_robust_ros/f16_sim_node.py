@@ -305,7 +305,8 @@ class SimulatorNode(Node):
                 'gain': run.K.tolist(), 'seed': st['seed'], 'samples': st['samples'],
                 'dt': st['dt'], 'steps': steps, 'duration': steps * st['dt'],
                 'model_hash': self._model.hash, 'start_stamp_ns': start.nanoseconds,
-                'x0_mode': st['x0_mode'], 'report_topic': _report_topic(run.topic),
+                'x0_mode': st['x0_mode'], 'divergence': st['divergence'],
+                'report_topic': _report_topic(run.topic),
                 'has_report': report is not None}
         writer = self._open_log(design, info)
         if writer is not None:

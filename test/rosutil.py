@@ -31,6 +31,16 @@ def spin_until(node, predicate, timeout=10.0, executor=None):
     return predicate()
 
 
+def wait_until(predicate, timeout=20.0):
+    """Poll ``predicate()`` until it is true or ``timeout`` passes; return its last value."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return predicate()
+
+
 def call(node, client, request, timeout=60.0, executor=None):
     """Call a service and wait for the answer (None on timeout)."""
     assert client.wait_for_service(timeout_sec=timeout), f'{client.srv_name} not available'
@@ -66,7 +76,9 @@ def get_parameters(node, target, names, timeout=10.0):
 @contextmanager
 def running(executable, *args, log_dir: Path, env=None):
     """Run an installed executable as a subprocess; stop it with SIGINT at the end."""
-    env = {**os.environ, **(env or {})}
+    # Unbuffered logs, so that a test can read a node's log file as it runs.
+    env = {**os.environ, 'RCUTILS_LOGGING_BUFFERED_STREAM': '0', 'PYTHONUNBUFFERED': '1',
+           **(env or {})}
     out = open(log_dir / f'{executable}.log', 'w')  # noqa: SIM115 - closed below
     proc = subprocess.Popen([str(BIN / executable), *args], stdout=out,
                             stderr=subprocess.STDOUT, env=env)

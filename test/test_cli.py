@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 BIN = Path(sys.prefix) / 'bin' / 'pc-robust'
-SUBCOMMANDS = ['model', 'synthesize', 'analyze', 'figure', 'replay', 'demo']
+SUBCOMMANDS = ['model', 'synthesize', 'analyze', 'compare', 'figure', 'replay', 'demo']
 
 
 def run(*args, check=False):

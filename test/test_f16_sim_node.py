@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import rclpy
 import yaml
-from rosutil import running, spin_until, trigger
+from rosutil import running, spin_until, trigger, wait_until
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from pc_robust_ros.core.runlog import RunReader
@@ -119,22 +119,20 @@ def test_common_random_numbers_and_bad_gains(ros, f16_yaml, tmp_path):
     log_dir = tmp_path / 'runs'
     node = rclpy.create_node('gain_publisher')
     pub = node.create_publisher(Float64MultiArray, '/pc_synthesis/gain', LATCHED)
+    log = tmp_path / 'f16_sim_node.log'
     with running('f16_sim_node', *sim_args(f16_yaml, log_dir, duration=0.5), log_dir=tmp_path):
-        time.sleep(2.0)
+        assert wait_until(lambda: pub.get_subscription_count() > 0, 30)
         bad = Float64MultiArray(data=[0.0] * 10)
         bad.layout.dim = [MultiArrayDimension(label='cols', size=5, stride=10),
                           MultiArrayDimension(label='rows', size=2, stride=2)]
         pub.publish(bad)
+        assert wait_until(lambda: "layout labels must be ('rows', 'cols')" in log.read_text())
         wrong_shape = Float64MultiArray(data=[0.0] * 6)
         wrong_shape.layout.dim = [MultiArrayDimension(label='rows', size=2, stride=6),
                                   MultiArrayDimension(label='cols', size=3, stride=3)]
-        time.sleep(0.5)
         pub.publish(wrong_shape)
-        time.sleep(1.5)
+        assert wait_until(lambda: 'matrix must be 2x5, got 2x3' in log.read_text())
         assert runs_in(log_dir) == []
-        log = (tmp_path / 'f16_sim_node.log').read_text()
-        assert "layout labels must be ('rows', 'cols')" in log
-        assert 'matrix must be 2x5, got 2x3' in log
 
         # Two gains: the same plants and the same initial states for both runs.
         from pc_robust_ros.messages import matrix_to_msg

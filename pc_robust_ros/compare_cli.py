@@ -1,0 +1,93 @@
+"""``pc-robust compare``: compare the simulated runs of several designs, without ROS.
+
+Wired into the ``pc-robust`` command line through :func:`add_arguments` and :func:`run`.
+Each RUN is a run directory written by the simulator node (``runs/<stamp>_<design>/``)
+or its ``.mcap`` file. A run that is cut off or corrupt gives partial results and a
+warning on stderr; a path that holds no run ends with exit code 2 and a one-line error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .core.compare import (
+    CSV_NAME,
+    DEFAULT_TAIL,
+    JSON_NAME,
+    PLOT_NAMES,
+    REPORT_NAME,
+    CompareError,
+    compare,
+    format_tables,
+    write_outputs,
+)
+
+__all__ = ['add_arguments', 'run', 'DEFAULT_OUT']
+
+DEFAULT_OUT = Path('runs') / 'compare'
+PROG = 'pc-robust compare'
+EXIT_BAD_INPUT = 2
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``pc-robust compare`` to ``parser``."""
+    parser.add_argument('runs', metavar='RUN', nargs='+', type=Path,
+                        help='a run directory of the simulator node, or its .mcap file '
+                             '(one per design)')
+    parser.add_argument('--out', metavar='DIR', type=Path, default=DEFAULT_OUT,
+                        help=f'output directory: {", ".join(PLOT_NAMES.values())}, '
+                             f'{CSV_NAME} (one row per design), {JSON_NAME} (everything) '
+                             f'and {REPORT_NAME} (default {DEFAULT_OUT})')
+    parser.add_argument('--tail', metavar='FRACTION', type=float, default=DEFAULT_TAIL,
+                        help='fit the decay rate of E|x|^2 on this last fraction of the '
+                             f'horizon (default {DEFAULT_TAIL})')
+    parser.add_argument('--no-plots', dest='plots', action='store_false',
+                        help='skip the PNG plots (the report then has none)')
+    parser.add_argument('--json', action='store_true',
+                        help='print the JSON summary to stdout instead of the tables')
+
+
+def _error(message: str) -> int:
+    print(f'{PROG}: error: {message.splitlines()[0] if message else "failed"}',
+          file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def run(args: argparse.Namespace) -> int:
+    """Compare the runs, write the outputs under ``--out``, print the tables or the JSON.
+
+    Returns
+    -------
+    int
+        0 when the runs were compared (warnings or not); 2 when a path holds no run,
+        an option is out of range, or the outputs cannot be written.
+    """
+    try:
+        comp = compare(args.runs, tail=args.tail)
+    except (CompareError, ValueError) as exc:
+        return _error(str(exc))
+    try:
+        files, warnings = write_outputs(comp, args.out, plots=args.plots)
+    except OSError as exc:
+        where = f' {exc.filename}' if getattr(exc, 'filename', None) else ''
+        return _error(f'cannot write the outputs in {args.out}:{where} '
+                      f'{exc.strerror or exc}')
+    if args.json:
+        sys.stdout.write(files['json'].read_text())
+    else:
+        print(format_tables(comp))
+    sys.stdout.flush()
+    for w in warnings:
+        print(f'{PROG}: warning: {w}', file=sys.stderr)
+    if args.json:
+        return 0
+    print()
+    plots = [files[k] for k in PLOT_NAMES if k in files]
+    print(f'report: {files["report"]}  (tables: {files["csv"]}, everything: {files["json"]})')
+    if plots:
+        print('plots: ' + ', '.join(str(p) for p in plots))
+    if warnings:
+        print(f'{len(warnings)} warnings (on stderr and in the report)')
+    return 0
