@@ -173,7 +173,8 @@ SIM_SETTINGS: tuple[Setting, ...] = (
             'by every design (common random numbers)', low=1, high=1_000_000),
     Setting('seed', 'integer', 0, 'seed of the plant samples and random initial states',
             low=0, high=2**63 - 1),
-    Setting('x0', 'double_array', None, 'initial state (n values); unset: all ones'),
+    Setting('x0', 'double_array', None, 'initial state (n values), or the mean of random '
+            'ones; unset: all ones (fixed), zero (random)'),
     Setting('x0_mode', 'string', 'fixed',
             'fixed: every plant starts at x0; random: x0_s ~ N(x0, x0_cov)',
             choices=('fixed', 'random')),

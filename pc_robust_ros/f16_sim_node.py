@@ -169,7 +169,11 @@ class SimulatorNode(Node):
         n = self._model.n
         rng = np.random.default_rng(st['seed'])
         deltas = draw_deltas(rng, self._model, st['samples'])
-        x0 = st['x0'] if st['x0'] is not None else np.ones(n)
+        # Unset x0: all ones for a fixed start; a zero mean for random starts, so
+        # that E[x0 x0^T] is the covariance (identity by default) and the mean cost
+        # estimates E[tr P_Δ(K)] weighted by it.
+        x0 = st['x0'] if st['x0'] is not None else (
+            np.ones(n) if st['x0_mode'] == 'fixed' else np.zeros(n))
         if len(x0) != n:
             raise ConfigError(f'x0 must have {n} entries (one per state), got {len(x0)}')
         cov = None

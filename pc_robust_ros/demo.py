@@ -1,0 +1,197 @@
+"""``pc-robust demo``: the main job, end to end, on the embedded F-16 model.
+
+1. start ``pc_synthesis`` (PC, order 5), ``mc_synthesis`` (MC, S = 200, seed 0),
+   ``wc_synthesis`` (worst case) and ``f16_sim`` as ROS 2 processes on loopback;
+2. call the three ``~/synthesize`` services over ROS;
+3. let the simulator log one run per design under ``runs/``;
+4. compare the runs (``pc-robust compare``) and print the table and the paths
+   of the report and plots;
+5. shut everything down cleanly, also on Ctrl-C.
+
+``launch/f16_demo_launch.py`` starts the same nodes on a full ROS install.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ['DESIGNS', 'run_demo']
+
+#: The synthesis nodes of the demo, as in config/f16.yaml.
+DESIGNS = ('pc_synthesis', 'mc_synthesis', 'wc_synthesis')
+_SIM = 'f16_sim'
+
+
+def _environment() -> dict[str, str]:
+    """Return the environment of the demo: its own ROS domain, loopback only."""
+    env = dict(os.environ)
+    env.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    env.setdefault('MPLBACKEND', 'Agg')
+    return env
+
+
+class _Processes:
+    """The node processes of the demo; stopped with SIGINT (then SIGKILL) on exit."""
+
+    def __init__(self, log_dir: Path, env: dict[str, str]) -> None:
+        self.log_dir = log_dir
+        self.env = env
+        self.procs: list[tuple[str, subprocess.Popen[bytes], Any]] = []
+
+    def start(self, name: str, executable: str, args: list[str]) -> None:
+        log = open(self.log_dir / f'{name}.log', 'wb')  # noqa: SIM115 - closed in stop()
+        exe = str(Path(sys.prefix) / 'bin' / executable)
+        proc = subprocess.Popen([exe, *args], stdout=log, stderr=subprocess.STDOUT,
+                                env=self.env, start_new_session=True)
+        self.procs.append((name, proc, log))
+
+    def check(self) -> None:
+        for name, proc, _ in self.procs:
+            if proc.poll() is not None:
+                text = (self.log_dir / f'{name}.log').read_text(errors='replace')[-2000:]
+                raise RuntimeError(f'{name} exited with code {proc.returncode}:\n{text}')
+
+    def stop(self) -> list[tuple[str, int | None]]:
+        codes = []
+        for _, proc, _ in self.procs:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for name, proc, log in self.procs:
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            log.close()
+            codes.append((name, proc.returncode))
+        self.procs = []
+        return codes
+
+
+def _new_runs(runs_dir: Path, before: set[str]) -> list[Path]:
+    return sorted(p for p in runs_dir.glob('*') if p.is_dir() and p.name not in before
+                  and (p / 'metadata.yaml').exists())
+
+
+def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float = 150.0
+             ) -> int:
+    """Run the demo; return the exit code (0 on success)."""
+    from .core.config import load_model
+
+    t_start = time.monotonic()
+    runs_dir = runs_dir.resolve()
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    model = load_model(params_file)
+    env = _environment()
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                           'AMENT_PREFIX_PATH')})
+    stamp = time.strftime('%Y_%m_%d-%H_%M_%S')
+    work = runs_dir / f'demo_{stamp}'
+    work.mkdir(parents=True, exist_ok=True)
+    print(f'== pc-robust demo: {model.source.get("model.description") or "model"} '
+          f'({params_file}, model {model.hash}) ==')
+    print(f'   {model.n} states, {model.m} inputs, random parameters: '
+          + ', '.join(f'{p.name} ~ {p.density.spec()}' for p in model.parameters))
+    print(f'starting {", ".join(DESIGNS)} and {_SIM} on ROS domain {env["ROS_DOMAIN_ID"]} '
+          f'(loopback); node logs in {work}')
+    before = {p.name for p in runs_dir.glob('*')}
+    procs = _Processes(work, env)
+    import rclpy
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    from .messages import LATCHED, msg_to_matrix
+
+    rclpy.init()
+    node = rclpy.create_node('pc_robust_demo')
+    try:
+        for name in DESIGNS:
+            procs.start(name, 'synthesis_node', ['--ros-args', '--params-file', str(params_file),
+                                                 '-r', f'__node:={name}'])
+        procs.start(_SIM, 'f16_sim_node', ['--ros-args', '--params-file', str(params_file),
+                                           '-p', f'{_SIM}:log_dir:={runs_dir}'])
+        clients = {name: node.create_client(Trigger, f'/{name}/synthesize') for name in DESIGNS}
+        gains: dict[str, Any] = {}
+        for name in DESIGNS:
+            node.create_subscription(Float64MultiArray, f'/{name}/gain',
+                                     lambda msg, n=name: gains.__setitem__(n, msg), LATCHED)
+        for name, cli in clients.items():
+            end = time.monotonic() + 60
+            while not cli.wait_for_service(timeout_sec=0.5):
+                procs.check()
+                if time.monotonic() > end:
+                    raise RuntimeError(f'/{name}/synthesize did not appear within 60 s')
+        time.sleep(1.0)  # let the simulator's subscriptions match the gain topics
+        print('synthesis over ROS (std_srvs/Trigger on ~/synthesize):')
+        for name, cli in clients.items():
+            fut = cli.call_async(Trigger.Request())
+            end = time.monotonic() + 120
+            while not fut.done():
+                rclpy.spin_once(node, timeout_sec=0.1)
+                procs.check()
+                if time.monotonic() > end:
+                    raise RuntimeError(f'/{name}/synthesize did not answer within 120 s')
+            res = fut.result()
+            print(f'  {name:14s} {"ok " if res.success else "FAILED"} {res.message}')
+            if not res.success:
+                raise RuntimeError(f'{name} refused to synthesize: {res.message}')
+        end = time.monotonic() + 10
+        while len(gains) < len(DESIGNS) and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        print('gains received over ROS on ~/gain (Float64MultiArray, latched), rows '
+              f'{", ".join(model.inputs)}, columns {", ".join(model.states)}:')
+        for name in DESIGNS:
+            if name in gains:
+                K = msg_to_matrix(gains[name], shape=(model.m, model.n))
+                rows = ' ; '.join(' '.join(f'{v:10.4g}' for v in row) for row in K)
+                print(f'  {name:14s} {rows}')
+        print(f'{_SIM}: simulating the sample plants under each gain, logging to {runs_dir}')
+        end = t_start + timeout_s
+        runs: list[Path] = []
+        while len(runs) < len(DESIGNS):
+            procs.check()
+            if time.monotonic() > end:
+                raise RuntimeError(f'only {len(runs)} of {len(DESIGNS)} runs were logged in time')
+            rclpy.spin_once(node, timeout_sec=0.2)
+            runs = _new_runs(runs_dir, before)
+        for r in runs:
+            print(f'  {r}')
+    except KeyboardInterrupt:
+        print('interrupted: stopping the nodes', file=sys.stderr)
+        procs.stop()
+        return 130
+    except RuntimeError as exc:
+        print(f'pc-robust demo: error: {exc}', file=sys.stderr)
+        procs.stop()
+        return 1
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    codes = procs.stop()
+    bad = [(n, c) for n, c in codes if c not in (0, -signal.SIGINT)]
+    if bad:
+        print(f'pc-robust demo: warning: nodes exited with {bad}', file=sys.stderr)
+    print('== comparison of the logged runs (pc-robust compare) ==')
+    rc = _compare(runs, runs_dir / f'compare_{stamp}')
+    print(f'demo finished in {time.monotonic() - t_start:.0f} s')
+    return rc
+
+
+def _compare(runs: list[Path], out: Path) -> int:
+    import argparse
+
+    from . import compare_cli
+
+    parser = argparse.ArgumentParser()
+    compare_cli.add_arguments(parser)
+    args = parser.parse_args([*map(str, runs), '--out', str(out)])
+    return int(compare_cli.run(args))
