@@ -24,7 +24,7 @@ from .core.compare import (
     write_outputs,
 )
 
-__all__ = ['add_arguments', 'run', 'DEFAULT_OUT']
+__all__ = ['add_arguments', 'run', 'latest_runs', 'DEFAULT_OUT']
 
 DEFAULT_OUT = Path('runs') / 'compare'
 PROG = 'pc-robust compare'
@@ -35,7 +35,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``pc-robust compare`` to ``parser``."""
     parser.add_argument('runs', metavar='RUN', nargs='+', type=Path,
                         help='a run directory of the simulator node, or its .mcap file '
-                             '(one per design)')
+                             '(one per design); with --latest, the directory holding runs')
+    parser.add_argument('--latest', metavar='N', type=int, default=None,
+                        help='compare the N newest runs in the directory RUN (for instance '
+                             'after a launch)')
     parser.add_argument('--out', metavar='DIR', type=Path, default=DEFAULT_OUT,
                         help=f'output directory: {", ".join(PLOT_NAMES.values())}, '
                              f'{CSV_NAME} (one row per design), {JSON_NAME} (everything) '
@@ -47,6 +50,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='skip the PNG plots (the report then has none)')
     parser.add_argument('--json', action='store_true',
                         help='print the JSON summary to stdout instead of the tables')
+
+
+def latest_runs(dirs: list[Path], count: int) -> list[Path]:
+    """Return the ``count`` newest run directories (with a metadata.yaml) of one directory."""
+    if count < 1:
+        raise ValueError(f'--latest must be >= 1, got {count}')
+    if len(dirs) != 1 or not dirs[0].is_dir():
+        raise ValueError('--latest takes one directory that holds runs')
+    found = sorted((p for p in dirs[0].iterdir() if (p / 'metadata.yaml').is_file()),
+                   key=lambda p: ((p / 'metadata.yaml').stat().st_mtime, p.name))
+    if len(found) < count:
+        raise ValueError(f'{dirs[0]} holds {len(found)} finished runs, fewer than {count}')
+    return found[-count:]
 
 
 def _error(message: str) -> int:
@@ -64,8 +80,14 @@ def run(args: argparse.Namespace) -> int:
         0 when the runs were compared (warnings or not); 2 when a path holds no run,
         an option is out of range, or the outputs cannot be written.
     """
+    runs = list(args.runs)
+    if getattr(args, 'latest', None) is not None:
+        try:
+            runs = latest_runs(runs, args.latest)
+        except ValueError as exc:
+            return _error(str(exc))
     try:
-        comp = compare(args.runs, tail=args.tail)
+        comp = compare(runs, tail=args.tail)
     except (CompareError, ValueError) as exc:
         return _error(str(exc))
     try:
