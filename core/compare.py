@@ -59,7 +59,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .config import ConfigError, model_from_parameters
-from .result import to_jsonable
+from .result import design_name, to_jsonable
 from .runlog import (
     FLOAT64,
     FLOAT64_MULTIARRAY,
@@ -660,14 +660,9 @@ def _diverged(X: FloatArray, x0: FloatArray | None, factor: float
 def design_label(info: Mapping[str, Any], report: Mapping[str, Any] | None,
                  fallback: str = 'design') -> str:
     """Return a design's display name: from the report, else ``run_info['design']``."""
-    if report:
-        method = report.get('method')
-        if method == 'pc':
-            return f'PC order {report.get("order")}'
-        if method == 'mc':
-            return f'MC S={report.get("samples")} seed {report.get("seed")}'
-        if method == 'worst_case':
-            return 'worst case'
+    name = design_name(report)
+    if name is not None:
+        return name
     design = info.get('design')
     return str(design) if design else fallback
 

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['SynthesisResult', 'RESULT_KEYS', 'to_jsonable']
+__all__ = ['SynthesisResult', 'RESULT_KEYS', 'to_jsonable', 'design_name']
 
 FloatArray = NDArray[np.float64]
 
@@ -21,6 +21,25 @@ RESULT_KEYS = (
     'formulation', 'verification', 'worst_case_gap', 'certified_region', 'certified_mass',
     'scenario_epsilon',
 )
+
+
+def design_name(report: Any, *, for_path: bool = False) -> str | None:
+    """Return the name of a design from its result (or report) dict, or None.
+
+    ``PC order 5``, ``MC S=200 seed 0``, ``worst case``; with ``for_path``, the
+    same as a file-name part: ``pc_order5``, ``mc_S200_seed0``, ``worst_case``.
+    """
+    if not report:
+        return None
+    method = report.get('method')
+    if method == 'pc':
+        return f'pc_order{report.get("order")}' if for_path else f'PC order {report.get("order")}'
+    if method == 'mc':
+        s, seed = report.get('samples'), report.get('seed')
+        return f'mc_S{s}_seed{seed}' if for_path else f'MC S={s} seed {seed}'
+    if method == 'worst_case':
+        return 'worst_case' if for_path else 'worst case'
+    return None
 
 
 def to_jsonable(obj: Any) -> Any:

@@ -30,12 +30,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -43,6 +40,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from . import __version__
 from .core.config import ConfigError, model_from_parameters
+from .core.result import design_name
 from .core.runlog import (
     FLOAT64,
     FLOAT64_MULTIARRAY,
@@ -57,7 +55,7 @@ from .core.runlog import (
 from .core.settings import SIM_SETTINGS, check_setting
 from .core.simulate import BatchSimulator, draw_deltas, draw_initial_states
 from .messages import LATCHED, msg_to_matrix, plain
-from .node_params import declare_parameters, model_parameters, proposed_model
+from .node_params import declare_parameters, model_parameters, proposed_model, run_node
 
 __all__ = ['SimulatorNode', 'main', 'design_label']
 
@@ -70,18 +68,9 @@ SAMPLE_LABELS = ('samples', 'parameters')
 
 
 def design_label(topic: str, report: dict[str, Any] | None) -> str:
-    """Return a run's design name: from the synthesis report when there is one."""
+    """Return a run's design name: from the synthesis report, else the gain topic's node."""
     base = topic.strip('/').split('/')[0] if topic.strip('/') else 'design'
-    if not report:
-        return base
-    method = report.get('method')
-    if method == 'pc':
-        return f'pc_order{report.get("order")}'
-    if method == 'mc':
-        return f'mc_S{report.get("samples")}_seed{report.get("seed")}'
-    if method == 'worst_case':
-        return 'worst_case'
-    return base
+    return design_name(report, for_path=True) or base
 
 
 def _report_topic(gain_topic: str) -> str:
@@ -434,29 +423,7 @@ class SimulatorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM; exit 0 on a clean stop, 2 on bad parameters."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = SimulatorNode()
-        except (ConfigError, ValueError, ParameterException) as exc:
-            print(f'f16_sim_node: error: {exc}', file=sys.stderr)
-            return 2
-        executor = MultiThreadedExecutor(num_threads=3)
-        executor.add_node(node)
-        try:
-            executor.spin()
-        finally:
-            node.close()
-            executor.shutdown(timeout_sec=10.0)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SimulatorNode, 'f16_sim_node', num_threads=3, args=args)
 
 
 if __name__ == '__main__':

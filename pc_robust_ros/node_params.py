@@ -1,8 +1,9 @@
-"""Parameters shared by the nodes: the model keys, declared and read the same way."""
+"""What the nodes share: the model keys, declared and read the same way, and main()."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import sys
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -13,7 +14,7 @@ from .core.config import MODEL_KEYS, ConfigError, default_params_file, read_para
 from .core.settings import Setting
 from .messages import descriptor, plain
 
-__all__ = ['declare_parameters', 'model_parameters', 'proposed_model', 'ROS_OWN']
+__all__ = ['declare_parameters', 'model_parameters', 'proposed_model', 'run_node', 'ROS_OWN']
 
 #: Parameters that every rclpy node has; they belong to rclpy, not to a node's table.
 ROS_OWN = frozenset({'use_sim_time', 'start_type_description_service'})
@@ -67,3 +68,41 @@ def proposed_model(current: dict[str, Any], params: Iterable[Parameter]) -> dict
             else:
                 out[p.name] = v
     return out if changed else None
+
+
+def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
+             args: list[str] | None = None) -> int:
+    """Spin a node until SIGINT or SIGTERM; the ``main()`` of every executable.
+
+    ``make_node`` builds the node (a node with a ``close()`` method that stops its
+    work). Bad start-up parameters end with one line on stderr and exit code 2; a
+    clean stop exits 0.
+    """
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = make_node()
+        except (ConfigError, ValueError, ParameterException) as exc:
+            print(f'{prog}: error: {exc}', file=sys.stderr)
+            return 2
+        executor = MultiThreadedExecutor(num_threads=num_threads)
+        executor.add_node(node)
+        try:
+            executor.spin()
+        finally:
+            # Stop the node's own work first, let running callbacks return, then tear
+            # down: no half-published state, no callback on a destroyed entity.
+            node.close()
+            executor.shutdown(timeout_sec=10.0)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -30,12 +30,9 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, String
@@ -47,7 +44,7 @@ from .core.config import (
 )
 from .core.settings import SYNTHESIS_SETTINGS, check_setting
 from .messages import LATCHED, matrix_to_msg, plain
-from .node_params import declare_parameters, model_parameters, proposed_model
+from .node_params import declare_parameters, model_parameters, proposed_model, run_node
 
 __all__ = ['SynthesisNode', 'main', 'solve_job']
 
@@ -276,30 +273,7 @@ def _one_line(result: dict[str, Any]) -> str:
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM; exit 0 on a clean stop, 2 on bad parameters."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = SynthesisNode()
-        except (ConfigError, ValueError, ParameterException) as exc:
-            print(f'synthesis_node: error: {exc}', file=sys.stderr)
-            return 2
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        try:
-            executor.spin()
-        finally:
-            # Drop a solve in progress, let its callback return, then tear down:
-            # no half-published state and no callback on a destroyed service.
-            node.close()
-            executor.shutdown(timeout_sec=10.0)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SynthesisNode, 'synthesis_node', num_threads=4, args=args)
 
 
 if __name__ == '__main__':
