@@ -78,8 +78,13 @@ class _Processes:
 
 
 def _new_runs(runs_dir: Path, before: set[str]) -> list[Path]:
-    return sorted(p for p in runs_dir.glob('*') if p.is_dir() and p.name not in before
-                  and (p / 'metadata.yaml').exists())
+    """Return the runs finished since the start, in the order of DESIGNS (PC, MC, worst case)."""
+    def rank(p: Path) -> tuple[int, str]:
+        kinds = ('_pc_order', '_mc_S', '_worst_case')
+        return next((i for i, k in enumerate(kinds) if k in p.name), len(kinds)), p.name
+
+    return sorted((p for p in runs_dir.glob('*') if p.is_dir() and p.name not in before
+                   and (p / 'metadata.yaml').exists()), key=rank)
 
 
 def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float = 150.0
