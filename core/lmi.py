@@ -111,10 +111,6 @@ class SDP:
         """Return the number of scalar decision variables."""
         return int(self.c.size)
 
-    def block_sizes(self) -> list[int]:
-        """Return the size of every block, in order."""
-        return [g.size for g in self.groups for _ in range(g.count)]
-
     def max_eig(self, x: FloatArray) -> float:
         """Return the largest eigenvalue over all blocks at ``x``."""
         return max(g.max_eig(x) for g in self.groups)

@@ -46,7 +46,7 @@ from .model import UncertainModel, check_shape
 from .pc import gauss_rule, generate_expansion
 from .region import PointSet, certified_region, reduce_points, scenario_epsilon
 from .result import SynthesisResult
-from .verify import max_real_eig, verification_points, verify_gain
+from .verify import verification_points, verify_gain
 
 __all__ = ['SynthesisError', 'synthesize', 'analyze', 'sample_parameters', 'METHODS',
            'FORMULATIONS', 'CERTIFICATE_TOL']
@@ -1067,9 +1067,3 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
         status='optimal', reason='; '.join(notes), solver=best.solver, solve_time_s=total,
         blocks=blocks, verification=verification, certified_region=region,
         certified_mass=mass, scenario_epsilon=eps, **base)
-
-
-def max_real_eig_over_support(model: UncertainModel, K: FloatArray) -> float:
-    """Return max Re eig(A(Δ) + B(Δ)K) over the verification set."""
-    pts, _ = verification_points(model)
-    return float(max_real_eig(model, K, pts).max())
