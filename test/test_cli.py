@@ -45,3 +45,33 @@ def test_bad_input_is_one_line_and_exit_2(args, fragment):
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0], r.stderr
+
+
+def test_synthesize_json_feeds_analyze(tmp_path, f16_yaml):
+    r = run('synthesize', '--params', str(f16_yaml), '--order', '3', '--json', check=True)
+    out = json.loads(r.stdout)
+    assert out['status'] == 'optimal' and out['order'] == 3
+    assert out['trace_y'] == pytest.approx(740.1519, rel=1e-6)
+    gain = tmp_path / 'gain.json'
+    gain.write_text(r.stdout)
+    a = json.loads(run('analyze', '--params', str(f16_yaml), '--gain', str(gain), '--order',
+                       '3', '--json', check=True).stdout)
+    assert a['status'] == 'optimal' and a['alpha'] > 0 and a['K'] == out['K']
+    # A plain matrix file works too; a wrong shape is a one-line error.
+    (tmp_path / 'K.txt').write_text('\n'.join(' '.join(map(str, row)) for row in out['K']))
+    assert run('analyze', '--gain', str(tmp_path / 'K.txt')).returncode == 0
+    (tmp_path / 'bad.txt').write_text('1 2\n3 4\n')
+    bad = run('analyze', '--gain', str(tmp_path / 'bad.txt'))
+    assert bad.returncode == 2 and 'K must be 2x5 (inputs x states), got 2x2' in bad.stderr
+
+
+def test_synthesize_methods_and_errors(f16_yaml):
+    wc = json.loads(run('synthesize', '--method', 'worst_case', '--json', check=True).stdout)
+    assert wc['trace_y'] == pytest.approx(726.75660, rel=1e-6)
+    assert wc['certified_mass'] == 1.0
+    mc = json.loads(run('synthesize', '--params', str(f16_yaml), '--node', 'mc_synthesis',
+                        '--json', check=True).stdout)
+    assert mc['samples'] == 200 and mc['seed'] == 0
+    assert mc['scenario_epsilon'] == pytest.approx(0.2593, abs=1e-4)
+    r = run('synthesize', '--theorem', '2')
+    assert r.returncode == 2 and 'theorem 2 needs decay_rate > 0' in r.stderr

@@ -1,0 +1,34 @@
+"""make demo's job, end to end: three design nodes and the simulator over ROS 2, compared."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+
+def test_demo_end_to_end(tmp_path):
+    runs = tmp_path / 'runs'
+    exe = Path(sys.prefix) / 'bin' / 'pc-robust'
+    r = subprocess.run([str(exe), 'demo', '--runs', str(runs)], capture_output=True, text=True,
+                       timeout=300, env=os.environ.copy(), cwd=tmp_path)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    out = r.stdout
+    for name in ('pc_synthesis', 'mc_synthesis', 'wc_synthesis'):
+        assert f'{name}   ok  optimal' in out
+    logged = sorted(p.name for p in runs.glob('*') if (p / 'metadata.yaml').exists())
+    assert len(logged) == 3
+    for design in ('_pc_order5', '_mc_S200_seed0', '_worst_case'):
+        assert sum(n.endswith(design) for n in logged) == 1, logged
+    (compare_dir,) = runs.glob('compare_*')
+    summary = json.loads((compare_dir / 'compare.json').read_text())
+    designs = {d['label']: d for d in summary['designs']}
+    assert set(designs) == {'PC order 5', 'MC S=200 seed 0', 'worst case'}
+    for d in designs.values():
+        assert d['stability']['stable_fraction'] == 1.0
+    assert (compare_dir / 'report.md').exists() and (compare_dir / 'mean_square.png').exists()
+    assert 'report:' in out and 'demo finished' in out
