@@ -39,3 +39,13 @@ def f16(f16_yaml):
 def rng() -> np.random.Generator:
     """A seeded generator, passed explicitly (the global RNG is never seeded)."""
     return np.random.default_rng(20240601)
+
+
+@pytest.fixture(scope='session')
+def ros():
+    """An initialised rclpy context for the tests that talk over ROS 2."""
+    import rclpy
+
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()

@@ -18,13 +18,6 @@ from pc_robust_ros.messages import LATCHED, msg_to_matrix
 pytestmark = pytest.mark.ros
 
 
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
-
-
 def sim_args(f16_yaml, log_dir, **extra):
     settings = {'log_dir': str(log_dir), 'samples': 200, 'dt': 0.01, 'duration': 2.0,
                 'gain_topics': "['/pc_synthesis/gain']", **extra}

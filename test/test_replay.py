@@ -25,13 +25,6 @@ pytestmark = pytest.mark.ros
 STEPS = 60
 
 
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
-
-
 def make_run(tmp_path):
     rng = np.random.default_rng(5)
     t0 = 1_000_000_000

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
-from rosutil import get_parameters, running, set_parameters, spin_until, trigger
+from rosutil import get_parameters, running, set_parameters, spin_until, trigger, wait_until
 from std_msgs.msg import Float64MultiArray, String
 
 from pc_robust_ros.core.config import read_parameters
@@ -17,13 +17,6 @@ from pc_robust_ros.core.synthesis import synthesize
 from pc_robust_ros.messages import LATCHED, msg_to_matrix
 
 pytestmark = pytest.mark.ros
-
-
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
 
 
 class Latest:
@@ -60,7 +53,7 @@ def test_in_process_gain_equals_core(ros, f16_yaml, f16):
         res = trigger_threaded(client, '/pc_synthesis/synthesize')
         assert res.success, res.message
         assert res.message.startswith('optimal: tr Y = 740.15')
-        assert wait(lambda: gain.last is not None and report.last is not None)
+        assert wait_until(lambda: gain.last is not None and report.last is not None)
         msg = gain.last
         assert [d.label for d in msg.layout.dim] == ['rows', 'cols']
         assert [(d.size, d.stride) for d in msg.layout.dim] == [(2, 10), (5, 5)]
@@ -84,17 +77,8 @@ def trigger_threaded(node, service, timeout=60.0):
     cli = node.create_client(Trigger, service)
     assert cli.wait_for_service(timeout_sec=10)
     fut = cli.call_async(Trigger.Request())
-    assert wait(fut.done, timeout)
+    assert wait_until(fut.done, timeout)
     return fut.result()
-
-
-def wait(predicate, timeout=10.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return predicate()
 
 
 def test_cross_process(ros, f16_yaml, f16, tmp_path):
