@@ -46,7 +46,7 @@ from .model import UncertainModel, check_shape
 from .pc import gauss_rule, generate_expansion
 from .region import PointSet, certified_region, reduce_points, scenario_epsilon
 from .result import SynthesisResult
-from .verify import verification_points, verify_gain
+from .verify import verification_set, verify_gain
 
 __all__ = ['SynthesisError', 'synthesize', 'analyze', 'sample_parameters', 'METHODS',
            'FORMULATIONS', 'CERTIFICATE_TOL']
@@ -597,14 +597,14 @@ def _galerkin_closed_loop(gal: GalerkinModel, K: FloatArray) -> FloatArray:
     return gal.Abar + gal.Bbar @ np.kron(np.eye(gal.terms), K)
 
 
-def _certificate_on_set(model: UncertainModel, sc: Scaling, Yz: FloatArray, Wz: FloatArray,
-                        alpha: float, lmi: str) -> tuple[float, float]:
+def _certificate_on_set(vset: tuple[FloatArray, str, FloatArray, FloatArray], sc: Scaling,
+                        Yz: FloatArray, Wz: FloatArray, alpha: float, lmi: str
+                        ) -> tuple[float, float]:
     """Return the largest eigenvalue of the per-Δ LMI on the verification set.
 
     Also returns the fraction of the set where the LMI holds.
     """
-    pts, _ = verification_points(model)
-    A, B = model.matrices(pts)
+    _, _, A, B = vset
     Az, Bz = sc.A(A), sc.B(B)
     AY = Az @ Yz + Bz @ Wz
     F = AY + AY.transpose(0, 2, 1) + alpha * Yz
@@ -819,8 +819,9 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
                                       f'conditioned to be a certificate', *log]))
     verification: dict[str, Any] = {}
     if verify:
-        verification = verify_gain(model, K)
-        lam, frac = _certificate_on_set(model, sc, Yz, Wz, alpha, lmi)
+        vset = verification_set(model)
+        verification = verify_gain(model, K, vset)
+        lam, frac = _certificate_on_set(vset, sc, Yz, Wz, alpha, lmi)
         verification['lmi_max_eig_on_set'] = lam
         verification['lmi_holds_fraction'] = frac
     verification['lmi_residual'] = sdp.max_eig(x)

@@ -19,8 +19,8 @@ from numpy.typing import NDArray
 from .model import UncertainModel
 from .pc import generate_expansion
 
-__all__ = ['verification_points', 'max_real_eig', 'expected_cost', 'verify_gain',
-           'GRID_POINTS', 'SAMPLE_POINTS', 'SAMPLE_SEED']
+__all__ = ['verification_points', 'verification_set', 'max_real_eig', 'expected_cost',
+           'verify_gain', 'GRID_POINTS', 'SAMPLE_POINTS', 'SAMPLE_SEED']
 
 FloatArray = NDArray[np.float64]
 
@@ -113,8 +113,21 @@ def expected_cost(model: UncertainModel, K: FloatArray, nodes_per_dim: int | Non
     return float(weights @ traces), how
 
 
-def verify_gain(model: UncertainModel, K: FloatArray) -> dict[str, Any]:
-    """Check a gain over the model's support.
+def verification_set(model: UncertainModel) -> tuple[FloatArray, str, FloatArray, FloatArray]:
+    """Return the verification points, their description, and A, B at each of them.
+
+    Computed once per synthesis and shared by the checks of the gain and of the
+    certificate (for d > 1 it is a 20000-point sample).
+    """
+    pts, desc = verification_points(model)
+    A, B = model.matrices(pts)
+    return pts, desc, A, B
+
+
+def verify_gain(model: UncertainModel, K: FloatArray,
+                vset: tuple[FloatArray, str, FloatArray, FloatArray] | None = None
+                ) -> dict[str, Any]:
+    """Check a gain over the model's support (on ``vset``, from :func:`verification_set`).
 
     Returns
     -------
@@ -123,8 +136,8 @@ def verify_gain(model: UncertainModel, K: FloatArray) -> dict[str, Any]:
         ``argmax_delta`` (where), ``robustly_stable``, ``verification_set``,
         ``expected_cost`` (E[tr P_Δ(K)]) and ``expected_cost_method``.
     """
-    pts, desc = verification_points(model)
-    mre = max_real_eig(model, K, pts)
+    pts, desc, A, B = vset if vset is not None else verification_set(model)
+    mre = np.linalg.eigvals(A + B @ K).real.max(axis=1)
     i = int(np.argmax(mre))
     cost, how = expected_cost(model, K)
     return {
