@@ -13,7 +13,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ['Setting', 'SYNTHESIS_SETTINGS', 'check_setting', 'resolve_settings']
+__all__ = ['Setting', 'SYNTHESIS_SETTINGS', 'SIM_SETTINGS', 'check_setting', 'resolve_settings',
+           'design_arguments']
 
 
 @dataclass(frozen=True)
@@ -193,3 +194,13 @@ SIM_SETTINGS: tuple[Setting, ...] = (
             'of |x0|', low=1.0 + 1e-12, high=1e300),
     Setting('log_dir', 'string', 'runs', 'directory of the MCAP run logs ("" disables logging)'),
 )
+
+
+def design_arguments(settings: Mapping[str, Any]) -> dict[str, Any]:
+    """Return the keyword arguments of ``synthesize`` from resolved synthesis settings.
+
+    Every synthesis setting but ``method`` (positional) and ``synthesize_on_start``
+    (the node's own).
+    """
+    return {s.name: settings[s.name] for s in SYNTHESIS_SETTINGS
+            if s.name not in ('method', 'synthesize_on_start')}

@@ -26,7 +26,7 @@ from .core.config import (
 from .core.galerkin import galerkin
 from .core.pc import generate_expansion
 from .core.result import SynthesisResult
-from .core.settings import SYNTHESIS_SETTINGS, resolve_settings
+from .core.settings import SYNTHESIS_SETTINGS, design_arguments, resolve_settings
 from .core.synthesis import SynthesisError, analyze, synthesize
 
 __all__ = ['main', 'build_parser']
@@ -183,13 +183,6 @@ def _settings(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Path]:
     return model, settings, path
 
 
-def design_kwargs(settings: dict[str, Any]) -> dict[str, Any]:
-    """Return the keyword arguments of :func:`synthesize` for resolved settings."""
-    return {k: settings[k] for k in (
-        'order', 'truncation', 'samples', 'seed', 'theorem', 'objective', 'decay_rate',
-        'maximize_decay', 'cost_bound', 'formulation', 'reduce', 'scenario_beta')}
-
-
 def _fmt_matrix(M: Any, indent: str) -> str:
     rows = np.atleast_2d(np.asarray(M, dtype=float))
     return ('\n' + indent).join('[' + ', '.join(f'{v: .6g}' for v in r) + ']' for r in rows)
@@ -255,7 +248,7 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
     """Design an EMS-stabilising gain (Theorem 3 by default) and verify it."""
     model, st, path = _settings(args)
     try:
-        r = synthesize(model, st['method'], solver=args.solver, **design_kwargs(st))
+        r = synthesize(model, st['method'], solver=args.solver, **design_arguments(st))
     except SynthesisError as exc:
         raise UsageError(str(exc)) from None
     if args.json:

@@ -25,7 +25,6 @@ import queue
 import sys
 import threading
 import time
-from array import array
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,7 +35,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
+from std_msgs.msg import Float64, Float64MultiArray, String
 
 from . import __version__
 from .core.config import ConfigError, model_from_parameters
@@ -54,7 +53,7 @@ from .core.runlog import (
 )
 from .core.settings import SIM_SETTINGS, check_setting
 from .core.simulate import BatchSimulator, draw_deltas, draw_initial_states
-from .messages import LATCHED, msg_to_matrix, plain
+from .messages import LATCHED, matrix_to_msg, msg_to_matrix, plain
 from .node_params import declare_parameters, model_parameters, proposed_model, run_node
 
 __all__ = ['SimulatorNode', 'main', 'design_label']
@@ -76,17 +75,6 @@ def design_label(topic: str, report: dict[str, Any] | None) -> str:
 def _report_topic(gain_topic: str) -> str:
     head, _, last = gain_topic.rpartition('/')
     return f'{head}/report' if last == 'gain' else f'{gain_topic}_report'
-
-
-def _array_msg(M: np.ndarray, labels: tuple[str, str]) -> Float64MultiArray:
-    rows, cols = M.shape
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=labels[0], size=rows, stride=rows * cols),
-                      MultiArrayDimension(label=labels[1], size=cols, stride=cols)]
-    data = array('d')
-    data.frombytes(np.ascontiguousarray(M, dtype=float).tobytes())
-    msg.data = data
-    return msg
 
 
 @dataclass
@@ -349,8 +337,8 @@ class SimulatorNode(Node):
         now = start.nanoseconds
         info_text = json.dumps(info)
         self._info_pub.publish(String(data=info_text))
-        self._samples_pub.publish(_array_msg(self._deltas, SAMPLE_LABELS))
-        self._x0_pub.publish(_array_msg(self._x0, STATE_LABELS))
+        self._samples_pub.publish(matrix_to_msg(self._deltas, SAMPLE_LABELS))
+        self._x0_pub.publish(matrix_to_msg(self._x0, STATE_LABELS))
         log('write_matrix', run.topic, run.K, t_ns=run.received_ns)
         if report is not None:
             log('write_string', _report_topic(run.topic), report_text, t_ns=run.received_ns)
@@ -369,8 +357,8 @@ class SimulatorNode(Node):
             x, u = sim.step()
             ms = float(np.mean(np.sum(x * x, axis=1)))
             now = self.get_clock().now().nanoseconds
-            self._states_pub.publish(_array_msg(x, STATE_LABELS))
-            self._inputs_pub.publish(_array_msg(u, INPUT_LABELS))
+            self._states_pub.publish(matrix_to_msg(x, STATE_LABELS))
+            self._inputs_pub.publish(matrix_to_msg(u, INPUT_LABELS))
             self._ms_pub.publish(Float64(data=ms))
             log('write_matrix', f'{name}/states', x, t_ns=now)
             log('write_matrix', f'{name}/inputs', u, t_ns=now)

@@ -8,6 +8,7 @@ reject one that does not match.
 
 from __future__ import annotations
 
+from array import array
 from collections.abc import Sequence
 from typing import Any
 
@@ -36,7 +37,10 @@ def matrix_to_msg(M: NDArray[np.float64], labels: Sequence[str] = ('rows', 'cols
     msg.layout.dim = [MultiArrayDimension(label=labels[0], size=rows, stride=rows * cols),
                       MultiArrayDimension(label=labels[1], size=cols, stride=cols)]
     msg.layout.data_offset = 0
-    msg.data = A.ravel(order='C').tolist()
+    # Raw bytes into an array('d'): fast for the simulator's large state matrices.
+    data = array('d')
+    data.frombytes(np.ascontiguousarray(A).tobytes())
+    msg.data = data
     return msg
 
 

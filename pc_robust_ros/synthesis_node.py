@@ -42,15 +42,13 @@ from .core.config import (
     ConfigError,
     model_from_parameters,
 )
-from .core.settings import SYNTHESIS_SETTINGS, check_setting
+from .core.settings import SYNTHESIS_SETTINGS, check_setting, design_arguments
 from .messages import LATCHED, matrix_to_msg, plain
 from .node_params import declare_parameters, model_parameters, proposed_model, run_node
 
 __all__ = ['SynthesisNode', 'main', 'solve_job']
 
 _SETTING_NAMES = {s.name for s in SYNTHESIS_SETTINGS}
-_DESIGN_KEYS = ('order', 'truncation', 'samples', 'seed', 'theorem', 'objective', 'decay_rate',
-                'maximize_decay', 'cost_bound', 'formulation', 'reduce', 'scenario_beta')
 
 
 def solve_job(model_params: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any]:
@@ -59,7 +57,7 @@ def solve_job(model_params: dict[str, Any], settings: dict[str, Any]) -> dict[st
 
     model = model_from_parameters(model_params)
     try:
-        r = synthesize(model, settings['method'], **{k: settings[k] for k in _DESIGN_KEYS})
+        r = synthesize(model, settings['method'], **design_arguments(settings))
     except (SynthesisError, ValueError) as exc:
         return {'status': 'error', 'reason': str(exc), 'K': None}
     return r.to_dict()
