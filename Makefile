@@ -9,7 +9,7 @@ PIP    := $(PY) -m pip --disable-pip-version-check --quiet
 
 # What `pip install .` depends on: a change to any of these reinstalls the package.
 SOURCES := setup.py package.xml $(wildcard resource/* scripts/* config/*.yaml launch/*.py \
-           core/*.py core/py.typed pc_robust_ros/*.py pc_robust_ros/py.typed)
+           core/*.py core/py.typed pc_robust_ros/*.py pc_robust_ros/*/*.py pc_robust_ros/py.typed)
 
 # The PyPI ROS wheels do not set up the ament index; point it at the venv.
 export AMENT_PREFIX_PATH := $(abspath $(VENV))

@@ -16,10 +16,12 @@ VERSION = re.search(
 
 # Executables that `ros2 run pc_robust_ros <exe>` must find in lib/<package>/.
 EXECUTABLES = {
-    'synthesis_node': 'pc_robust_ros.synthesis_node:main',
-    'f16_sim_node': 'pc_robust_ros.f16_sim_node:main',
+    'synthesis_node': 'pc_robust_ros.nodes.synthesis:main',
+    'f16_sim_node': 'pc_robust_ros.nodes.simulator:main',
     'pc-robust': 'pc_robust_ros.cli:main',
 }
+# The ROS and file layers, lowest first (see test/test_architecture.py).
+LAYERS = ['params', 'runs', 'analysis', 'sweep', 'report', 'nodes', 'cli']
 
 setup(
     name=PACKAGE,
@@ -29,7 +31,7 @@ setup(
     python_requires='>=3.10',
     # `core/` is the numerics library; it installs as pc_robust_ros.core,
     # never as a top-level module named `core`.
-    packages=[PACKAGE, f'{PACKAGE}.core'],
+    packages=[PACKAGE, f'{PACKAGE}.core', *(f'{PACKAGE}.{layer}' for layer in LAYERS)],
     package_dir={PACKAGE: PACKAGE, f'{PACKAGE}.core': 'core'},
     package_data={PACKAGE: ['py.typed'], f'{PACKAGE}.core': ['py.typed']},
     data_files=[

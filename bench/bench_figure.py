@@ -19,22 +19,19 @@ import tempfile
 import time
 from pathlib import Path
 
-from pc_robust_ros.core.config import default_params_file, load_model
-from pc_robust_ros.core.figure import (
-    CSV_NAME,
-    FIGURE_NAME,
-    headline,
-    plot_figure,
-    run_sweep,
-    sweep_specs,
-)
-from pc_robust_ros.figure_cli import (
+from pc_robust_ros.cli.figure import (
     DEFAULT_ORDERS,
     DEFAULT_REPEATS,
     DEFAULT_SAMPLES,
     parse_orders,
     parse_samples,
 )
+from pc_robust_ros.params import default_params_file, load_model
+from pc_robust_ros.report.figure import FIGURE_NAME, plot_figure
+from pc_robust_ros.sweep.executors import run_sweep
+from pc_robust_ros.sweep.headline import headline
+from pc_robust_ros.sweep.solve_log import CSV_NAME
+from pc_robust_ros.sweep.specs import sweep_specs
 
 
 def _compact(h: dict) -> dict:

@@ -23,8 +23,8 @@ import rclpy  # noqa: E402
 from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from pc_robust_ros.core.config import default_params_file  # noqa: E402
-from pc_robust_ros.messages import LATCHED  # noqa: E402
+from pc_robust_ros.nodes.messages import LATCHED  # noqa: E402
+from pc_robust_ros.params import default_params_file  # noqa: E402
 
 CALLS = 20
 

@@ -21,16 +21,11 @@ import time
 
 import numpy as np
 
-from pc_robust_ros.core.config import load_model
-from pc_robust_ros.core.runlog import (
-    FLOAT64,
-    FLOAT64_MULTIARRAY,
-    STATE_LABELS,
-    RunReader,
-    RunWriter,
-)
+from pc_robust_ros.core import synthesize
 from pc_robust_ros.core.simulate import discretize, draw_deltas, draw_initial_states, simulate
-from pc_robust_ros.core.synthesis import synthesize
+from pc_robust_ros.params import load_model
+from pc_robust_ros.runs import RunReader, RunWriter
+from pc_robust_ros.runs.schema import FLOAT64, FLOAT64_MULTIARRAY, STATE_LABELS
 
 PLANTS, STEPS, DT, REPEATS = 1000, 2000, 0.01, 3
 SIM_TARGET, LOG_TARGET = 2e6, 50.0

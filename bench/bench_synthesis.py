@@ -10,9 +10,8 @@ import time
 
 import numpy as np
 
-from pc_robust_ros.core import load_model
-from pc_robust_ros.core.config import model_from_parameters
-from pc_robust_ros.core.synthesis import synthesize
+from pc_robust_ros.core import synthesize
+from pc_robust_ros.params import load_model, model_from_parameters
 
 
 def emit(**kw):

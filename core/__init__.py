@@ -1,27 +1,35 @@
-"""Numerics of polynomial-chaos EMS synthesis; usable without ROS.
+"""The mathematics of polynomial-chaos EMS synthesis: no ROS, no files, no plots.
 
-Import as ``pc_robust_ros.core``. The main entry points:
+Import as ``pc_robust_ros.core``. It takes and returns numpy arrays and small
+frozen dataclasses, and never imports rclpy, message packages, yaml, matplotlib,
+mcap or dask (a test checks it). The main entry points:
 
-- :func:`~pc_robust_ros.core.config.load_model` reads a model file;
-- :func:`~pc_robust_ros.core.pc.generate_expansion` builds an orthonormal basis;
-- :func:`~pc_robust_ros.core.galerkin.galerkin` projects a model onto it;
-- :func:`~pc_robust_ros.core.synthesis.synthesize` designs a gain (Theorems 2, 3,
-  Monte Carlo, worst case) and :func:`~pc_robust_ros.core.synthesis.analyze`
-  certifies one (Theorem 1).
+- :class:`UncertainModel` (``from_arrays`` for affine models given as matrices);
+- :func:`pc_lqr`, :func:`mc_lqr`, :func:`worst_case_lqr`: Theorem 3, u = K x;
+- :func:`ems_decay_rate` (:func:`analyze`): Theorem 1 for a given gain;
+- :func:`synthesize`: the general entry point (Theorems 2 and 3, every option);
+- :func:`generate_expansion` and :func:`galerkin`: PC bases and projections.
+
+Model files (ROS parameter YAML) are read by :func:`pc_robust_ros.params.load_model`.
 """
 
-from .config import ConfigError, default_params_file, load_model, model_from_parameters
+from .decay import analyze
 from .densities import Beta, Density, Gamma, Normal, Tabulated, TruncatedNormal, Uniform
+from .errors import ModelError, PcRobustError, SynthesisError
 from .galerkin import GalerkinModel, galerkin
+from .lqr import ems_decay_rate, mc_lqr, pc_lqr, worst_case_lqr
 from .model import UncertainModel
+from .names import Formulation, Method, Objective, Status, Truncation
 from .pc import PolynomialChaos, gauss_rule, generate_expansion
 from .result import SynthesisResult
-from .synthesis import SynthesisError, analyze, synthesize
+from .synthesis import synthesize
 
 __all__ = [
-    'ConfigError', 'default_params_file', 'load_model', 'model_from_parameters',
     'Beta', 'Density', 'Gamma', 'Normal', 'Tabulated', 'TruncatedNormal', 'Uniform',
+    'PcRobustError', 'ModelError', 'SynthesisError',
+    'Method', 'Objective', 'Status', 'Formulation', 'Truncation',
     'GalerkinModel', 'galerkin', 'UncertainModel',
     'PolynomialChaos', 'gauss_rule', 'generate_expansion',
-    'SynthesisResult', 'SynthesisError', 'analyze', 'synthesize',
+    'SynthesisResult', 'analyze', 'synthesize',
+    'pc_lqr', 'mc_lqr', 'worst_case_lqr', 'ems_decay_rate',
 ]

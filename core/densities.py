@@ -30,6 +30,8 @@ import numpy as np
 import scipy.stats as st
 from numpy.typing import NDArray
 
+from .errors import ModelError
+
 __all__ = [
     'Density',
     'Uniform',
@@ -138,7 +140,7 @@ def _fmt(v: float) -> str:
 
 def _require(cond: bool, msg: str) -> None:
     if not cond:
-        raise ValueError(msg)
+        raise ModelError(msg)
 
 
 def _finite(*vals: float) -> bool:
@@ -361,7 +363,7 @@ class _Discretised(Density):
 
     def recurrence(self, n: int) -> tuple[FloatArray, FloatArray]:
         if n > _MAX_STIELTJES:
-            raise ValueError(
+            raise ModelError(
                 f'{self.kind}: at most {_MAX_STIELTJES} recurrence coefficients, asked for {n}'
             )
         alpha, beta = self._lanczos
@@ -555,26 +557,26 @@ def parse_density(text: str) -> Density:
         On an unknown name, a wrong number of arguments or invalid values.
     """
     if not isinstance(text, str):
-        raise ValueError(f'a density must be a string such as "uniform(-1, 1)", got {text!r}')
+        raise ModelError(f'a density must be a string such as "uniform(-1, 1)", got {text!r}')
     m = _SPEC.match(text)
     if not m:
-        raise ValueError(f'cannot read density {text!r}; write it as name(arg, ...), '
+        raise ModelError(f'cannot read density {text!r}; write it as name(arg, ...), '
                          f'one of: {", ".join(DENSITY_NAMES)}')
     name, body = m.group(1), m.group(2)
     if name not in _CONSTRUCTORS:
-        raise ValueError(f'unknown density {name!r}; use one of: {", ".join(DENSITY_NAMES)}')
+        raise ModelError(f'unknown density {name!r}; use one of: {", ".join(DENSITY_NAMES)}')
     parts = [p.strip() for p in body.split(',')] if body.strip() else []
     for p in parts:
         if not _NUMBER.match(p):
-            raise ValueError(f'density {text!r}: argument {p!r} is not a number')
+            raise ModelError(f'density {text!r}: argument {p!r} is not a number')
     args = [float(p) for p in parts]
     cls, nargs = _CONSTRUCTORS[name]
     if nargs is None:
         if len(args) < 4:
-            raise ValueError(f'density {text!r}: tabulated(a, b, p0, p1, ...) needs a, b '
+            raise ModelError(f'density {text!r}: tabulated(a, b, p0, p1, ...) needs a, b '
                              f'and at least two pdf values')
         return Tabulated(args[0], args[1], tuple(args[2:]))
     if len(args) != nargs:
-        raise ValueError(f'density {text!r}: {name} takes {nargs} arguments, got {len(args)}')
+        raise ModelError(f'density {text!r}: {name} takes {nargs} arguments, got {len(args)}')
     return cls(*args)
 

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import ModelError
+
 __all__ = ['ExpressionError', 'Expr', 'parse_expression', 'FUNCTIONS']
 
 #: Named functions an expression may call, with their numpy implementation.
@@ -53,7 +55,7 @@ _TOKEN = re.compile(
 )
 
 
-class ExpressionError(ValueError):
+class ExpressionError(ModelError):
     """An entry expression that cannot be parsed or evaluated."""
 
 

@@ -10,7 +10,7 @@ When the T_k commute they share an orthonormal eigenbasis V, and the congruence
 ``V ⊗ I`` turns Ā into blkdiag(A_0 + sum_k mu_kj A_k) while leaving I ⊗ Y,
 I ⊗ W, Q̄ and R̄ unchanged. The PC LMIs of Theorems 1-3 then split *exactly*
 into N + 1 small blocks, one per joint eigenvalue mu_j (the Gauss nodes, for
-affine dependence). See NUMERICS.md §1.
+affine dependence); see :mod:`pc_robust_ros.core.problem`.
 """
 
 from __future__ import annotations
@@ -124,19 +124,6 @@ class GalerkinModel:
             mu[:, k] = np.diag(D)
         return mu
 
-    def block_matrices(self) -> tuple[FloatArray, FloatArray]:
-        """Return A and B of each block of the exact split (requires commuting T_k).
-
-        Returns
-        -------
-        A, B : numpy.ndarray
-            Shapes ``(N + 1, n, n)`` and ``(N + 1, n, m)``.
-        """
-        mu = self.joint_eigenvalues
-        if mu is None:
-            raise ValueError('the Galerkin matrices do not commute; the LMI does not split')
-        return self.model.structure.matrices(mu)
-
     def block_nodes(self) -> FloatArray | None:
         """Return the blocks as points in Δ (the Gauss nodes), when the model is affine."""
         mu = self.joint_eigenvalues
@@ -176,14 +163,12 @@ def galerkin(model: UncertainModel, pc: PolynomialChaos) -> GalerkinModel:
         need = pc.exact_points(list(t.exponents) if t.exponents else [None] * model.d)
         per_dim = [max(a, b) for a, b in zip(per_dim, need, strict=True)]
     nodes, weights = pc.quadrature(per_dim)
-    phi = pc.evaluate(nodes)
     Ts = []
     for t in terms:
         g = t.evaluate(nodes, model.names)
         if not np.all(np.isfinite(g)):
             raise ValueError(f'the term {t.label} is not finite at a quadrature node')
-        G = phi.T @ ((weights * g)[:, None] * phi)
-        G = 0.5 * (G + G.T)
+        G = pc.galerkin(g, nodes, weights)
         # Entries that are zero in exact arithmetic come out as rounding noise
         # (~1e-17); left in, they make near-empty LMI rows that upset solvers'
         # equilibration.

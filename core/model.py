@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .densities import Density
+from .densities import Density, parse_density
+from .errors import ModelError
 from .expr import Expr, ExpressionError, parse_expression
 
 __all__ = ['RandomParameter', 'DependenceTerm', 'Structure', 'UncertainModel', 'check_shape']
@@ -153,8 +154,9 @@ def _exponent_label(e: tuple[int, ...], names: Sequence[str]) -> str:
 class UncertainModel:
     """A linear model with random parameters, and the cost weights of Theorem 3.
 
-    Use :func:`pc_robust_ros.core.config.model_from_parameters` to build one
-    from a model file; the constructor takes already-parsed parts.
+    Build one with :meth:`from_arrays` (affine, from matrices), or from a model
+    file with :func:`pc_robust_ros.params.load_model`; the constructor takes
+    already-parsed parts.
 
     Attributes
     ----------
@@ -182,22 +184,85 @@ class UncertainModel:
     def __post_init__(self) -> None:
         n, m = len(self.states), len(self.inputs)
         if n < 1 or m < 1:
-            raise ValueError(f'model needs at least one state and one input, got n={n}, m={m}')
+            raise ModelError(f'model needs at least one state and one input, got n={n}, m={m}')
         if len(self.A) != n or any(len(r) != n for r in self.A):
-            raise ValueError(f'model.A must be {n}x{n}')
+            raise ModelError(f'model.A must be {n}x{n}')
         if len(self.B) != n or any(len(r) != m for r in self.B):
-            raise ValueError(f'model.B must be {n}x{m}')
+            raise ModelError(f'model.B must be {n}x{m}')
         names = [p.name for p in self.parameters]
         if not names:
-            raise ValueError('model.uncertainty.names must list at least one random parameter')
+            raise ModelError('model.uncertainty.names must list at least one random parameter')
         if len(set(names)) != len(names):
-            raise ValueError(f'model.uncertainty.names has duplicates: {names}')
+            raise ModelError(f'model.uncertainty.names has duplicates: {names}')
         Q = check_shape(self.Q, n, n, 'model.Q')
         R = check_shape(self.R, m, m, 'model.R')
         _check_weight(Q, 'model.Q', definite=False)
         _check_weight(R, 'model.R', definite=True)
         object.__setattr__(self, 'Q', Q)
         object.__setattr__(self, 'R', R)
+
+    @classmethod
+    def from_arrays(cls, A: Any, B: Any, Q: Any, R: Any, densities: Sequence[Density | str], *,
+                    names: Sequence[str] | None = None, states: Sequence[str] | None = None,
+                    inputs: Sequence[str] | None = None) -> UncertainModel:
+        """Build an affine model ``A(Δ) = A_0 + Σ_i Δ_i A_i``, ``B(Δ) = B_0 + Σ_i Δ_i B_i``.
+
+        Parameters
+        ----------
+        A
+            ``[A_0, A_1, ..., A_k]``, each n x n, k <= d (a single n x n array is
+            ``[A_0]``); a list shorter than d + 1 means A depends on the first
+            parameters only.
+        B
+            ``[B_0, B_1, ...]``, each n x m, likewise (``[B_0]``: B is constant).
+        Q, R
+            The cost weights: n x n positive semidefinite, m x m positive definite.
+        densities
+            One density per parameter, as in a model file (``'uniform(-1, 1)'``)
+            or as :class:`~pc_robust_ros.core.densities.Density` objects.
+        names
+            Parameter names (default ``d`` for one parameter, else ``d1 .. dd``).
+        states, inputs
+            State and input names (default ``x1 .. xn`` and ``u1 .. um``).
+
+        Returns
+        -------
+        UncertainModel
+
+        Raises
+        ------
+        ModelError
+            Naming the argument: wrong shapes, a list longer than d + 1, a bad density.
+
+        Examples
+        --------
+        >>> m = UncertainModel.from_arrays([[[0.0]], [[1.0]]], [[[1.0]]], [[1.0]], [[1.0]],
+        ...                                ['uniform(-1, 1)'])
+        >>> str(m.A[0][0])
+        'd'
+        """
+        dens = [parse_density(d) if isinstance(d, str) else d for d in densities]
+        d = len(dens)
+        if d < 1:
+            raise ModelError('densities must give at least one random parameter')
+        names = tuple(names) if names is not None else (
+            ('d',) if d == 1 else tuple(f'd{i + 1}' for i in range(d)))
+        if len(names) != d:
+            raise ModelError(f'names has {len(names)} entries, densities {d}')
+        As = _coefficient_list(A, 'A', d)
+        n = As[0].shape[0] if As[0].ndim == 2 else 0
+        Bs = _coefficient_list(B, 'B', d)
+        m = Bs[0].shape[1] if Bs[0].ndim == 2 else 0
+        As = [_check_model_shape(a, n, n, f'A[{k}]') for k, a in enumerate(As)]
+        Bs = [_check_model_shape(b, n, m, f'B[{k}]') for k, b in enumerate(Bs)]
+        states = tuple(states) if states is not None else tuple(f'x{i + 1}' for i in range(n))
+        inputs = tuple(inputs) if inputs is not None else tuple(f'u{i + 1}' for i in range(m))
+        variables = [Expr('var', name=nm) for nm in names]
+        return cls(
+            parameters=tuple(RandomParameter(nm, dn) for nm, dn in zip(names, dens, strict=True)),
+            A=_affine_entries(As, variables), B=_affine_entries(Bs, variables),
+            Q=_check_model_shape(Q, n, n, 'Q'), R=_check_model_shape(R, m, m, 'R'),
+            states=states, inputs=inputs)
 
     # -- sizes --------------------------------------------------------------
     @property
@@ -272,18 +337,6 @@ class UncertainModel:
         """Return True when A(Δ) and B(Δ) are affine in Δ."""
         return self.structure.affine
 
-    def affine_entries(self) -> dict[str, NDArray[np.bool_]]:
-        """Return, per matrix, which entries are affine in Δ (constants included)."""
-        out = {}
-        for mat, rows in (('A', self.A), ('B', self.B)):
-            mask = np.zeros((len(rows), len(rows[0])), dtype=bool)
-            for i, row in enumerate(rows):
-                for j, e in enumerate(row):
-                    p = e.polynomial(self.names)
-                    mask[i, j] = p is not None and all(sum(k) <= 1 for k in p)
-            out[mat] = mask
-        return out
-
     def matrices(self, points: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Return A(Δ) and B(Δ) at points of shape ``(q, d)``.
 
@@ -304,6 +357,17 @@ class UncertainModel:
             bad = np.where(~np.isfinite(A).all(axis=(1, 2)) | ~np.isfinite(B).all(axis=(1, 2)))
             raise ValueError(f'A(Δ) or B(Δ) is not finite at Δ = {pts[bad[0][0]].tolist()}')
         return A, B
+
+    def closed_loop(self, K: Any, points: FloatArray) -> FloatArray:
+        """Return A(Δ) + B(Δ) K at points of shape ``(q, d)``: shape ``(q, n, n)``.
+
+        Raises
+        ------
+        ValueError
+            If ``K`` is not m x n, naming it.
+        """
+        A, B = self.matrices(points)
+        return A + B @ check_shape(K, self.m, self.n, 'K')
 
     def mean_point(self) -> FloatArray:
         """Return E[Δ], shape ``(d,)``."""
@@ -376,13 +440,13 @@ class UncertainModel:
 def _check_weight(M: FloatArray, name: str, definite: bool) -> None:
     scale = max(1.0, float(np.abs(M).max()))
     if not np.allclose(M, M.T, rtol=0, atol=1e-12 * scale):
-        raise ValueError(f'{name} must be symmetric (max |{name} - {name}^T| = '
+        raise ModelError(f'{name} must be symmetric (max |{name} - {name}^T| = '
                          f'{np.abs(M - M.T).max():.3g})')
     w = np.linalg.eigvalsh(0.5 * (M + M.T))
     if definite and w.min() <= 1e-14 * scale:
-        raise ValueError(f'{name} must be positive definite (smallest eigenvalue {w.min():.3g})')
+        raise ModelError(f'{name} must be positive definite (smallest eigenvalue {w.min():.3g})')
     if not definite and w.min() < -1e-12 * scale:
-        raise ValueError(f'{name} must be positive semidefinite '
+        raise ModelError(f'{name} must be positive semidefinite '
                          f'(smallest eigenvalue {w.min():.3g})')
 
 
@@ -397,7 +461,7 @@ def parse_matrix(values: Sequence[Any], rows: int, cols: int, name: str,
     """
     vals = list(values)
     if len(vals) != rows * cols:
-        raise ValueError(f'{name} must have {rows}x{cols} = {rows * cols} entries '
+        raise ModelError(f'{name} must have {rows}x{cols} = {rows * cols} entries '
                          f'(row-major), got {len(vals)}')
     out = []
     for i in range(rows):
@@ -406,6 +470,57 @@ def parse_matrix(values: Sequence[Any], rows: int, cols: int, name: str,
             try:
                 row.append(parse_expression(vals[i * cols + j], tuple(names)))
             except ExpressionError as exc:
-                raise ValueError(f'{name}[{i},{j}] = {vals[i * cols + j]!r}: {exc}') from None
+                raise ModelError(f'{name}[{i},{j}] = {vals[i * cols + j]!r}: {exc}') from None
         out.append(tuple(row))
     return tuple(out)
+
+
+def _coefficient_list(M: Any, name: str, d: int) -> list[FloatArray]:
+    """Return ``[M_0, M_1, ...]`` as float arrays from a list or a single 2-d array."""
+    try:
+        arr = np.asarray(M, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is not None and arr.ndim == 2:
+        return [arr]
+    try:
+        out = [np.asarray(a, dtype=float) for a in M]
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f'{name} must be a list of numeric matrices [{name}0, {name}1, ...]: '
+                         f'{exc}') from None
+    if not 1 <= len(out) <= d + 1:
+        raise ModelError(f'{name} must list 1 to {d + 1} matrices ({name}0 and one per '
+                         f'parameter), got {len(out)}')
+    if out[0].ndim != 2:
+        raise ModelError(f'{name}[0] must be a 2-d matrix, got shape {out[0].shape}')
+    return out
+
+
+def _check_model_shape(M: Any, rows: int, cols: int, name: str) -> FloatArray:
+    try:
+        return check_shape(M, rows, cols, name)
+    except ValueError as exc:
+        raise ModelError(str(exc)) from None
+
+
+def _affine_entries(mats: Sequence[FloatArray], variables: Sequence[Expr]
+                    ) -> tuple[tuple[Expr, ...], ...]:
+    """Return the entries ``M_0[i, j] + Σ_k M_k[i, j] Δ_k`` as expressions (zero terms left out)."""
+    rows, cols = mats[0].shape
+    out = []
+    for i in range(rows):
+        row = []
+        for j in range(cols):
+            expr: Expr | None = None
+            if mats[0][i, j] != 0.0:
+                expr = Expr('num', value=float(mats[0][i, j]))
+            for M, var in zip(mats[1:], variables, strict=False):
+                if M[i, j] == 0.0:
+                    continue
+                term = var if M[i, j] == 1.0 else Expr('mul', args=(
+                    Expr('num', value=float(M[i, j])), var))
+                expr = term if expr is None else Expr('add', args=(expr, term))
+            row.append(expr if expr is not None else Expr('num', value=0.0))
+        out.append(tuple(row))
+    return tuple(out)
+

@@ -18,9 +18,9 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from .densities import Density
+from .names import Truncation, choice
 
 __all__ = [
-    'jacobi_matrix',
     'gauss_rule',
     'orthonormal_polynomials',
     'multi_indices',
@@ -29,20 +29,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-
-TRUNCATIONS = ('total', 'tensor')
-
-
-def jacobi_matrix(density: Density, n: int) -> FloatArray:
-    """Return the ``n`` x ``n`` Jacobi matrix of the density's orthonormal polynomials.
-
-    Its eigenvalues are the ``n``-point Gauss nodes; for the basis of degree
-    ``n - 1`` it equals ``E[Phi Phi^T x]``.
-    """
-    alpha, beta = density.recurrence(n)
-    off = np.sqrt(beta[1:n])
-    return np.diag(alpha) + np.diag(off, 1) + np.diag(off, -1)
-
 
 def gauss_rule(density: Density, n: int) -> tuple[FloatArray, FloatArray]:
     """Return the ``n``-point Gauss rule of a density.
@@ -99,7 +85,8 @@ def _orthonormal(alpha: FloatArray, beta: FloatArray, order: int, x: FloatArray)
     return out
 
 
-def multi_indices(d: int, order: int, truncation: str = 'total') -> NDArray[np.int64]:
+def multi_indices(d: int, order: int, truncation: str = Truncation.TOTAL
+                  ) -> NDArray[np.int64]:
     """Return the multi-indices of the basis, in graded order.
 
     Parameters
@@ -117,12 +104,11 @@ def multi_indices(d: int, order: int, truncation: str = 'total') -> NDArray[np.i
     numpy.ndarray
         Shape ``(N + 1, d)``; row 0 is the constant.
     """
-    if truncation not in TRUNCATIONS:
-        raise ValueError(f"truncation must be one of {TRUNCATIONS}, got {truncation!r}")
+    tensor = choice(Truncation, truncation, 'truncation') is Truncation.TENSOR
     if order < 0:
         raise ValueError(f'order must be >= 0, got {order}')
     rows = [idx for idx in itertools.product(range(order + 1), repeat=d)
-            if truncation == 'tensor' or sum(idx) <= order]
+            if tensor or sum(idx) <= order]
     # Graded: by total degree, then reverse-lexicographic (first variable varies slowest).
     rows.sort(key=lambda r: (sum(r), tuple(-v for v in r)))
     return np.array(rows, dtype=np.int64).reshape(len(rows), d)
@@ -144,13 +130,12 @@ class PolynomialChaos:
 
     densities: tuple[Density, ...]
     order: int
-    truncation: str = 'total'
+    truncation: Truncation = Truncation.TOTAL
 
     def __post_init__(self) -> None:
         if not self.densities:
             raise ValueError('a polynomial-chaos basis needs at least one parameter')
-        if self.truncation not in TRUNCATIONS:
-            raise ValueError(f"truncation must be one of {TRUNCATIONS}, got {self.truncation!r}")
+        object.__setattr__(self, 'truncation', choice(Truncation, self.truncation, 'truncation'))
         if not isinstance(self.order, (int, np.integer)) or self.order < 0:
             raise ValueError(f'order must be an integer >= 0, got {self.order!r}')
 
@@ -227,7 +212,7 @@ class PolynomialChaos:
 
 
 def generate_expansion(
-    order: int, densities: Sequence[Density], truncation: str = 'total'
+    order: int, densities: Sequence[Density], truncation: str = Truncation.TOTAL
 ) -> PolynomialChaos:
     """Build the orthonormal polynomial-chaos basis of a given order.
 

@@ -3,7 +3,7 @@
 For block-wise LMIs (PC split, Monte Carlo, worst case) every block is an LMI
 in the coefficients ``g = (g_1(Δ), ..., g_r(Δ))`` of the model, affine in ``g``
 for one common (Y, W). A constraint that holds at a set of points therefore
-holds on their convex hull in g-space (NUMERICS.md §6-7): interior points add
+holds on their convex hull in g-space (docs/numerics.md §6-7): interior points add
 nothing, and only the hull vertices need to be imposed. What the design
 certifies is the set of Δ whose coefficients fall in that hull; its
 probability under the model's density is the *certified mass*.

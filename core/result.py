@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .names import Formulation, Method, Status
 
 __all__ = ['SynthesisResult', 'RESULT_KEYS', 'to_jsonable', 'design_name']
 
@@ -31,15 +32,16 @@ def design_name(report: Any, *, for_path: bool = False) -> str | None:
     """
     if not report:
         return None
-    method = report.get('method')
-    if method == 'pc':
+    try:
+        method = Method(report.get('method'))
+    except ValueError:
+        return None
+    if method is Method.PC:
         return f'pc_order{report.get("order")}' if for_path else f'PC order {report.get("order")}'
-    if method == 'mc':
+    if method is Method.MC:
         s, seed = report.get('samples'), report.get('seed')
         return f'mc_S{s}_seed{seed}' if for_path else f'MC S={s} seed {seed}'
-    if method == 'worst_case':
-        return 'worst_case' if for_path else 'worst case'
-    return None
+    return 'worst_case' if for_path else 'worst case'
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -57,6 +59,8 @@ def to_jsonable(obj: Any) -> Any:
     if isinstance(obj, (np.floating, float)):
         v = float(obj)
         return v if math.isfinite(v) else None
+    if isinstance(obj, str):
+        return str(obj)  # an enumeration member becomes its value
     return obj
 
 
@@ -108,17 +112,17 @@ class SynthesisResult:
     trace_y: float | None
     p_norm: float | None
     alpha: float | None
-    status: str
+    status: Status
     reason: str
     solver: str
     solve_time_s: float
     n_variables: int
     blocks: dict[str, Any]
-    method: str
+    method: Method
     order: int | None
     samples: int | None
     seed: int | None
-    formulation: str
+    formulation: Formulation
     verification: dict[str, Any] = field(default_factory=dict)
     worst_case_gap: float | None = None
     certified_region: dict[str, Any] = field(default_factory=dict)
@@ -127,18 +131,20 @@ class SynthesisResult:
     #: Internal: the block points (coefficients g_k) that carry the certificate.
     points: FloatArray | None = field(default=None, repr=False, compare=False)
 
+    @classmethod
+    def failure(cls, status: Status, reason: str, **fields: Any) -> SynthesisResult:
+        """Return a result without a gain: ``status`` and why, with the posing ``fields``."""
+        return cls(K=None, P=None, Y=None, W=None, trace_y=None, p_norm=None, alpha=None,
+                   status=status, reason=reason, **fields)
+
     @property
     def ok(self) -> bool:
         """Return True when the solve is optimal (a gain that can be used)."""
-        return self.status == 'optimal' and self.K is not None
+        return self.status is Status.OPTIMAL and self.K is not None
 
     def to_dict(self) -> dict[str, Any]:
         """Return the result as plain JSON values, with exactly :data:`RESULT_KEYS`."""
         return {k: to_jsonable(getattr(self, k)) for k in RESULT_KEYS}
-
-    def to_json(self, **kwargs: Any) -> str:
-        """Return the result as a JSON string."""
-        return json.dumps(self.to_dict(), allow_nan=False, **kwargs)
 
     def summary(self) -> str:
         """Return a one-line summary: status, tr Y, ||P||, solve time."""

@@ -10,6 +10,7 @@ per-Δ Lyapunov equations, by high-order Gauss quadrature.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -19,8 +20,9 @@ from numpy.typing import NDArray
 from .model import UncertainModel
 from .pc import generate_expansion
 
-__all__ = ['verification_points', 'verification_set', 'max_real_eig', 'expected_cost',
-           'verify_gain', 'GRID_POINTS', 'SAMPLE_POINTS', 'SAMPLE_SEED']
+__all__ = ['VerificationSet', 'verification_points', 'verification_set', 'max_real_eig',
+           'lyapunov_solutions', 'expected_cost', 'verify_gain', 'GRID_POINTS', 'SAMPLE_POINTS',
+           'SAMPLE_SEED']
 
 FloatArray = NDArray[np.float64]
 
@@ -60,24 +62,24 @@ def _box_corners(model: UncertainModel) -> FloatArray | None:
                      for bits in np.ndindex(*(2,) * model.d)], dtype=float)
 
 
-def closed_loop(model: UncertainModel, K: FloatArray, points: FloatArray) -> FloatArray:
-    """Return A(Δ) + B(Δ)K at each point, shape ``(q, n, n)``."""
-    A, B = model.matrices(points)
-    return A + B @ K
-
-
 def max_real_eig(model: UncertainModel, K: FloatArray, points: FloatArray) -> FloatArray:
     """Return max Re eig(A(Δ) + B(Δ)K) at each point."""
-    return np.linalg.eigvals(closed_loop(model, K, points)).real.max(axis=1)
+    return np.linalg.eigvals(model.closed_loop(K, points)).real.max(axis=1)
 
 
-def _lyapunov_traces(Acl: FloatArray, QK: FloatArray) -> FloatArray:
-    """Return tr P for A^T P + P A + QK = 0, for each A in the batch (inf if unstable)."""
+def lyapunov_solutions(Acl: FloatArray, QK: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Solve A^T P + P A + QK = 0 for each stable A of a batch.
+
+    Returns
+    -------
+    P, stable : numpy.ndarray
+        ``P`` of shape ``(q, n, n)`` (NaN where A is not Hurwitz) and which A are.
+    """
     q, n, _ = Acl.shape
-    out = np.full(q, math.inf)
+    P = np.full((q, n, n), math.nan)
     stable = np.linalg.eigvals(Acl).real.max(axis=1) < 0
     if not stable.any():
-        return out
+        return P, stable
     As = Acl[stable]
     if n <= 12:
         eye = np.eye(n)
@@ -86,11 +88,10 @@ def _lyapunov_traces(Acl: FloatArray, QK: FloatArray) -> FloatArray:
         L = np.einsum('ij,qkl->qikjl', eye, At).reshape(-1, n * n, n * n) + \
             np.einsum('qij,kl->qikjl', At, eye).reshape(-1, n * n, n * n)
         rhs = np.broadcast_to(-QK.reshape(n * n), (As.shape[0], n * n))
-        P = np.linalg.solve(L, rhs[..., None])[..., 0].reshape(-1, n, n)
+        P[stable] = np.linalg.solve(L, rhs[..., None])[..., 0].reshape(-1, n, n)
     else:
-        P = np.stack([sla.solve_continuous_lyapunov(a.T, -QK) for a in As])
-    out[stable] = np.trace(P, axis1=1, axis2=2)
-    return out
+        P[stable] = np.stack([sla.solve_continuous_lyapunov(a.T, -QK) for a in As])
+    return P, stable
 
 
 def expected_cost(model: UncertainModel, K: FloatArray, nodes_per_dim: int | None = None
@@ -106,26 +107,46 @@ def expected_cost(model: UncertainModel, K: FloatArray, nodes_per_dim: int | Non
         nodes_per_dim = {1: 64, 2: 24, 3: 12}.get(model.d, 6)
     pc = generate_expansion(0, model.densities, 'tensor')
     nodes, weights = pc.quadrature(nodes_per_dim)
-    traces = _lyapunov_traces(closed_loop(model, K, nodes), QK)
+    P, stable = lyapunov_solutions(model.closed_loop(K, nodes), QK)
+    traces = np.where(stable, np.trace(np.nan_to_num(P), axis1=1, axis2=2), math.inf)
     how = f'Gauss quadrature, {nodes_per_dim} nodes per parameter ({nodes.shape[0]} in all)'
     if not np.all(np.isfinite(traces)):
         return math.inf, how + '; unstable at a node'
     return float(weights @ traces), how
 
 
-def verification_set(model: UncertainModel) -> tuple[FloatArray, str, FloatArray, FloatArray]:
-    """Return the verification points, their description, and A, B at each of them.
+@dataclass(frozen=True)
+class VerificationSet:
+    """The points a gain is checked on, and the plant matrices at each of them.
+
+    Attributes
+    ----------
+    points
+        Δ, shape ``(q, d)``.
+    description
+        What the points are (a grid, a seeded sample, ...).
+    A, B
+        A(Δ) and B(Δ) at the points, shapes ``(q, n, n)`` and ``(q, n, m)``.
+    """
+
+    points: FloatArray
+    description: str
+    A: FloatArray
+    B: FloatArray
+
+
+def verification_set(model: UncertainModel) -> VerificationSet:
+    """Return the verification points and A, B at each of them.
 
     Computed once per synthesis and shared by the checks of the gain and of the
     certificate (for d > 1 it is a 20000-point sample).
     """
     pts, desc = verification_points(model)
     A, B = model.matrices(pts)
-    return pts, desc, A, B
+    return VerificationSet(pts, desc, A, B)
 
 
-def verify_gain(model: UncertainModel, K: FloatArray,
-                vset: tuple[FloatArray, str, FloatArray, FloatArray] | None = None
+def verify_gain(model: UncertainModel, K: FloatArray, vset: VerificationSet | None = None
                 ) -> dict[str, Any]:
     """Check a gain over the model's support (on ``vset``, from :func:`verification_set`).
 
@@ -136,16 +157,16 @@ def verify_gain(model: UncertainModel, K: FloatArray,
         ``argmax_delta`` (where), ``robustly_stable``, ``verification_set``,
         ``expected_cost`` (E[tr P_Δ(K)]) and ``expected_cost_method``.
     """
-    pts, desc, A, B = vset if vset is not None else verification_set(model)
-    mre = np.linalg.eigvals(A + B @ K).real.max(axis=1)
+    vset = vset if vset is not None else verification_set(model)
+    mre = np.linalg.eigvals(vset.A + vset.B @ K).real.max(axis=1)
     i = int(np.argmax(mre))
     cost, how = expected_cost(model, K)
     return {
         'max_real_eig': float(mre[i]),
-        'argmax_delta': pts[i].tolist(),
+        'argmax_delta': vset.points[i].tolist(),
         'robustly_stable': bool(mre[i] < 0),
         'unstable_fraction': float(np.mean(mre >= 0)),
-        'verification_set': desc,
+        'verification_set': vset.description,
         'expected_cost': cost,
         'expected_cost_method': how,
     }

@@ -30,7 +30,7 @@ def f16_yaml() -> Path:
 @pytest.fixture(scope='session')
 def f16(f16_yaml):
     """The F-16 model of the seed paper."""
-    from pc_robust_ros.core.config import load_model
+    from pc_robust_ros.params import load_model
 
     return load_model(f16_yaml)
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from pc_robust_ros.core.config import model_from_parameters
+from pc_robust_ros.params import model_from_parameters
 
 
 def flat_model(A, B, Q, R, names=('d',), densities=('uniform(-1, 1)',)):

@@ -14,92 +14,50 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from pc_robust_ros.compare_cli import add_arguments, run
-from pc_robust_ros.core.compare import (
-    CSV_COLUMNS,
-    CompareError,
-    compare,
-    fit_decay_rate,
-    format_tables,
-    quantile,
-    read_run,
-    write_outputs,
-)
-from pc_robust_ros.core.runlog import (
-    FLOAT64,
-    FLOAT64_MULTIARRAY,
-    INPUT_LABELS,
-    STATE_LABELS,
-    STRING,
-    RunReader,
-    RunWriter,
-    model_metadata,
-    versions_metadata,
-)
+from pc_robust_ros import __version__
+from pc_robust_ros.analysis import CompareError, compare, fit_decay_rate, quantile, read_run
+from pc_robust_ros.cli.compare import add_arguments, run
+from pc_robust_ros.core import synthesize
 from pc_robust_ros.core.simulate import draw_deltas, draw_initial_states, simulate
-from pc_robust_ros.core.synthesis import synthesize
+from pc_robust_ros.report.compare_outputs import write_outputs
+from pc_robust_ros.report.tables import CSV_COLUMNS, format_tables
+from pc_robust_ros.runs import RunReader
+from pc_robust_ros.runs.simulation import SimulationLog, design_label, report_topic
 
 SAMPLES, STEPS, DT = 200, 200, 0.05
-SAMPLE_LABELS = ('samples', 'parameters')
 LABELS = ['PC order 5', 'MC S=50 seed 1', 'worst case', 'zero']
 
 
 def write_sim_run(log_dir, model, K, deltas, x0, *, dt=DT, steps=STEPS, report=None,
                   gain_topic='/pc_synthesis/gain', node='/f16_sim', seed=0, x0_mode='random',
                   chunk_size=64 * 1024, t0_ns=1_700_000_000_000_000_000):
-    """Write a run exactly as the simulator node lays it out (f16_sim_node._simulate).
+    """Write a run through the simulator node's own log (runs.simulation.SimulationLog).
 
     Returns the run directory and the SimulationResult it logs.
     """
     res = simulate(model, K, deltas, x0, dt, steps)
-    head, _, last = gain_topic.rpartition('/')
-    report_topic = f'{head}/report' if last == 'gain' else f'{gain_topic}_report'
-    if report is None:
-        design = gain_topic.strip('/').split('/')[0]
-    elif report['method'] == 'pc':
-        design = f'pc_order{report["order"]}'
-    elif report['method'] == 'mc':
-        design = f'mc_S{report["samples"]}_seed{report["seed"]}'
-    else:
-        design = 'worst_case'
+    design = design_label(gain_topic, report)
     info = {'run_id': f'{t0_ns // 1_000_000}_{design}', 'design': design,
             'gain_topic': gain_topic, 'gain': np.asarray(K).tolist(), 'seed': seed,
             'samples': int(deltas.shape[0]), 'dt': dt, 'steps': steps, 'duration': steps * dt,
             'model_hash': model.hash, 'start_stamp_ns': t0_ns, 'x0_mode': x0_mode,
-            'report_topic': report_topic, 'has_report': report is not None}
-    writer = RunWriter(log_dir, design, stamp='2025_01_01-00_00_00', chunk_size=chunk_size,
-                       flush_period_s=None, metadata={
-                           'model': model_metadata(model), 'versions': versions_metadata(),
-                           'seed': {'seed': str(seed), 'samples': str(deltas.shape[0])},
-                           'run': {k: json.dumps(v) for k, v in info.items()}})
-    info['log_path'] = str(writer.path)
-    with writer as w:
-        for topic, kind, qos, labels in (
-                (f'{node}/states', FLOAT64_MULTIARRAY, 'reliable', STATE_LABELS),
-                (f'{node}/inputs', FLOAT64_MULTIARRAY, 'reliable', INPUT_LABELS),
-                (f'{node}/mean_square', FLOAT64, 'reliable', None),
-                (f'{node}/run_info', STRING, 'latched', None),
-                (f'{node}/samples', FLOAT64_MULTIARRAY, 'latched', SAMPLE_LABELS),
-                (f'{node}/initial_state', FLOAT64_MULTIARRAY, 'latched', STATE_LABELS),
-                (gain_topic, FLOAT64_MULTIARRAY, 'latched', ('rows', 'cols')),
-                (report_topic, STRING, 'latched', None)):
-            w.add_topic(topic, kind, qos=qos, labels=labels)
-        w.write_matrix(gain_topic, K, log_time_ns=t0_ns - 10)
-        if report is not None:
-            full = {**report, 'parameters': {}, 'model_hash': model.hash,
-                    'node': head or '/', 'wall_time_s': 0.1, 'gain_published': True}
-            w.write_json(report_topic, full, log_time_ns=t0_ns - 10)
-        w.write_string(f'{node}/run_info', json.dumps(info), log_time_ns=t0_ns)
-        w.write_matrix(f'{node}/samples', deltas, log_time_ns=t0_ns)
-        w.write_matrix(f'{node}/initial_state', res.x[0], log_time_ns=t0_ns)
-        for k in range(1, steps + 1):
-            now = t0_ns + 1000 * k
-            x = res.x[k]
-            w.write_matrix(f'{node}/states', x, log_time_ns=now)
-            w.write_matrix(f'{node}/inputs', res.u[k], log_time_ns=now)
-            w.write_float64(f'{node}/mean_square', float(np.mean(np.sum(x * x, axis=1))),
-                            log_time_ns=now)
-    return writer.path, res
+            'report_topic': report_topic(gain_topic), 'has_report': report is not None}
+    log = SimulationLog(log_dir, design, node=node, model=model, info=info, version=__version__,
+                        stamp='2025_01_01-00_00_00', chunk_size=chunk_size, flush_period_s=None)
+    info['log_path'] = str(log.path)
+    report_text = None
+    if report is not None:
+        full = {**report, 'parameters': {}, 'model_hash': model.hash,
+                'node': gain_topic.rpartition('/')[0] or '/', 'wall_time_s': 0.1,
+                'gain_published': True}
+        report_text = json.dumps(full, allow_nan=False)
+    log.write_design(K, report_text, t0_ns - 10)
+    log.write_start(json.dumps(info), deltas, res.x[0], t0_ns)
+    for k in range(1, steps + 1):
+        x = res.x[k]
+        log.write_step(x, res.u[k], float(np.mean(np.sum(x * x, axis=1))), t0_ns + 1000 * k)
+    log.close()
+    return log.path, res
 
 
 @pytest.fixture(scope='module')
@@ -153,7 +111,7 @@ def test_labels_stability_and_common_random_numbers(comparison):
     assert comparison.common_random_numbers is True
     assert comparison.warnings == ()
     pc, mc, wc, zero = d.values()
-    # PC order 5 is robustly stable on the whole support U[-1, 1] (NUMERICS.md §4).
+    # PC order 5 is robustly stable on the whole support U[-1, 1] (docs/numerics.md §4).
     assert pc.summary['stability']['stable_fraction'] == 1.0
     assert mc.summary['stability']['stable_fraction'] == 1.0
     assert pc.summary['stability']['max_real_eig_max'] == pytest.approx(-0.1133, abs=2e-3)
@@ -396,7 +354,7 @@ def test_diverged_plants_are_found_in_the_logged_states(f16, designs, draws, tmp
 
 
 def test_the_library_imports_neither_matplotlib_nor_rclpy():
-    code = ('import sys, pc_robust_ros.core.compare, pc_robust_ros.compare_cli; '
+    code = ('import sys, pc_robust_ros.analysis, pc_robust_ros.cli.compare; '
             'print(sorted(m for m in ("matplotlib", "rclpy") if m in sys.modules))')
     env = {'PYTHONPATH': ':'.join(p for p in sys.path if p), 'PATH': '/usr/bin:/bin'}
     # -P: the working directory (the source tree) must not shadow the installed package.

@@ -6,7 +6,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from pc_robust_ros.core.config import (
+from pc_robust_ros.params import (
     ConfigError,
     default_params_file,
     load_model,
@@ -26,7 +26,7 @@ def test_f16_model(f16):
     assert B[0][4, 0] == 64.94 and B[0][0, 1] == -0.0706
     np.testing.assert_array_equal(f16.Q, np.diag([1e-1, 1e2, 1e-2, 1.0, 1e-3]))
     np.testing.assert_array_equal(f16.R, np.diag([1e2, 5e-3]))
-    # The open-loop nominal A has an unstable eigenvalue at +0.293 (NUMERICS.md §4).
+    # The open-loop nominal A has an unstable eigenvalue at +0.293 (docs/numerics.md §4).
     assert np.linalg.eigvals(f16.nominal()[0]).real.max() == pytest.approx(0.293, abs=1e-3)
 
 

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 import scipy.special as sps
+from truth import jacobi_matrix
 
 from pc_robust_ros.core.densities import (
     Beta,
@@ -15,7 +16,7 @@ from pc_robust_ros.core.densities import (
     Uniform,
     parse_density,
 )
-from pc_robust_ros.core.pc import gauss_rule, jacobi_matrix, orthonormal_polynomials
+from pc_robust_ros.core.pc import gauss_rule, orthonormal_polynomials
 
 WIENER_ASKEY = [Uniform(-1, 1), Uniform(2, 5), Normal(0, 1), Normal(1.5, 0.3),
                 Beta(2, 3, -1, 1), Beta(0.5, 0.5, 0, 1), Beta(4, 1.5, -2, 3),

@@ -12,10 +12,16 @@ import yaml
 from rosutil import running, spin_until, trigger, wait_until
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
-from pc_robust_ros.core.runlog import RunReader
-from pc_robust_ros.messages import LATCHED, msg_to_matrix
+from pc_robust_ros.nodes.messages import LATCHED, msg_to_matrix
+from pc_robust_ros.runs import RunReader
 
 pytestmark = pytest.mark.ros
+
+
+def load(run_dir):
+    """Every topic of a run, stacked: topic -> TopicSeries."""
+    with RunReader(run_dir) as reader:
+        return {t: reader.series(t) for t in reader.topics}
 
 
 def sim_args(f16_yaml, log_dir, **extra):
@@ -101,10 +107,10 @@ def test_a_run_is_logged_and_readable_by_the_plain_mcap_reader(ros, f16_yaml, tm
     assert info['relative_file_paths'] == [mcap_files[0].name]
 
     # The report of the design, and the Δ draws, travel with the run.
-    run = RunReader(run_dir).load()
-    rep = json.loads(run.topics['/pc_synthesis/report'].values[0])
+    run = load(run_dir)
+    rep = json.loads(run['/pc_synthesis/report'].values[0])
     assert rep['method'] == 'pc' and rep['order'] == 5
-    assert run.topics['/f16_sim/samples'].values[0].shape == (200, 1)
+    assert run['/f16_sim/samples'].values[0].shape == (200, 1)
     client.destroy_node()
 
 
@@ -128,7 +134,7 @@ def test_common_random_numbers_and_bad_gains(ros, f16_yaml, tmp_path):
         assert runs_in(log_dir) == []
 
         # Two gains: the same plants and the same initial states for both runs.
-        from pc_robust_ros.messages import matrix_to_msg
+        from pc_robust_ros.nodes.messages import matrix_to_msg
 
         K = np.array([[-0.03, 0.3, 0.3, 1.0, -0.006], [-4.8, 5.7, 440.0, 350.0, -1.0]])
         pub.publish(matrix_to_msg(K))
@@ -137,16 +143,16 @@ def test_common_random_numbers_and_bad_gains(ros, f16_yaml, tmp_path):
         end = time.monotonic() + 30
         while time.monotonic() < end and len(list(log_dir.glob('*/metadata.yaml'))) < 2:
             time.sleep(0.1)
-    runs = [RunReader(p).load() for p in runs_in(log_dir)]
+    runs = [load(p) for p in runs_in(log_dir)]
     assert len(runs) == 2
-    a, b = (r.topics for r in runs)
+    a, b = runs
     np.testing.assert_array_equal(a['/f16_sim/samples'].values[0], b['/f16_sim/samples'].values[0])
     np.testing.assert_array_equal(a['/f16_sim/initial_state'].values[0],
                                   b['/f16_sim/initial_state'].values[0])
     # Each run is the exact discretisation of its own closed loop on those plants.
     import scipy.linalg as sla
 
-    from pc_robust_ros.core.config import load_model
+    from pc_robust_ros.params import load_model
 
     model = load_model(f16_yaml)
     deltas, x0 = a['/f16_sim/samples'].values[0], a['/f16_sim/initial_state'].values[0]
@@ -162,7 +168,7 @@ def test_common_random_numbers_and_bad_gains(ros, f16_yaml, tmp_path):
 
 
 def test_sigterm_finishes_the_file_and_sigkill_is_recovered(ros, f16_yaml, tmp_path):
-    from pc_robust_ros.messages import matrix_to_msg
+    from pc_robust_ros.nodes.messages import matrix_to_msg
 
     node = rclpy.create_node('slow_gain_publisher')
     pub = node.create_publisher(Float64MultiArray, '/pc_synthesis/gain', LATCHED)
@@ -199,7 +205,7 @@ def test_sigterm_finishes_the_file_and_sigkill_is_recovered(ros, f16_yaml, tmp_p
 
 
 def test_unwritable_log_dir_keeps_simulating(ros, f16_yaml, tmp_path):
-    from pc_robust_ros.messages import matrix_to_msg
+    from pc_robust_ros.nodes.messages import matrix_to_msg
 
     blocker = tmp_path / 'afile'
     blocker.write_text('not a directory')

@@ -10,31 +10,24 @@ import shutil
 
 import pytest
 
-from pc_robust_ros.core.figure import (
-    CSV_COLUMNS,
-    CSV_NAME,
-    FIGURE_NAME,
-    SUMMARY_NAME,
-    VOLATILE_COLUMNS,
-    Progress,
-    SolveLog,
-    headline,
-    mc_seed,
-    read_solves,
-    run_sweep,
-    select_rows,
-    sweep_specs,
-)
-from pc_robust_ros.core.synthesis import synthesize
-from pc_robust_ros.figure_cli import add_arguments, parse_orders, parse_samples, run
+from pc_robust_ros.cli.figure import SUMMARY_NAME, add_arguments, parse_orders, parse_samples, run
+from pc_robust_ros.core import synthesize
+from pc_robust_ros.report.figure import FIGURE_NAME
+from pc_robust_ros.sweep.executors import run_sweep, select_rows
+from pc_robust_ros.sweep.headline import headline
+from pc_robust_ros.sweep.progress import Progress
+from pc_robust_ros.sweep.solve_log import CSV_NAME, SolveLog, read_solves
+from pc_robust_ros.sweep.specs import CSV_COLUMNS, mc_seed, sweep_specs
 
+#: Columns that differ between executors and runs of the same solve.
+VOLATILE_COLUMNS = ('solve_time_s', 'wall_time_s', 'worker')
 ORDERS, SAMPLES, REPEATS = [1, 2, 3, 4], [5, 50], 5
 SMALL = ['--orders', '1-4', '--samples', '5,50', '--repeats', str(REPEATS)]
 N_SOLVES = 1 + len(ORDERS) + len(SAMPLES) * REPEATS  # worst case, PC, MC
 
-# NUMERICS.md §4: order -> (tr Y*, ||P*||).
+# docs/numerics.md §4: order -> (tr Y*, ||P*||).
 PC_REFERENCE = {1: (773.4129, 1090.5), 2: (749.3371, 1205.0), 3: (740.1519, 1257.1)}
-WORST_CASE = (726.75660, 1342.30)  # NUMERICS.md §6
+WORST_CASE = (726.75660, 1342.30)  # docs/numerics.md §6
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -116,7 +109,7 @@ def test_headline_is_computed_and_printed(sweep_dir, sweep_rows, f16_yaml, capsy
     assert h['converged']['p_norm'] == pytest.approx(WORST_CASE[1], abs=0.05)
     assert set(h['p_norm']) >= {'pc_order', 'mc_mean_samples', 'mc_confidence_samples',
                                 'ratio_mean', 'ratio_confidence'}
-    # Orders 1-4 and S <= 50 are all more than 1% from the limit (NUMERICS.md §4, §7).
+    # Orders 1-4 and S <= 50 are all more than 1% from the limit (docs/numerics.md §4, §7).
     assert h['p_norm']['pc_order'] is None and h['p_norm']['mc_mean_samples'] is None
     assert h['equal_mass']['pc_order'] == 4 and h['equal_mass']['mc_samples'] == 50
     assert h['status_counts'] == {'worst_case': {'optimal': 1}, 'pc': {'optimal': 4},

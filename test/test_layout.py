@@ -56,7 +56,7 @@ def test_versions_agree():
 
 
 def test_core_never_imports_rclpy():
-    code = ('import sys, pc_robust_ros.core, pc_robust_ros.core.config, '
+    code = ('import sys, pc_robust_ros.core, pc_robust_ros.core.lqr, '
             'pc_robust_ros.core.galerkin; print("rclpy" in sys.modules)')
     r = subprocess.run([sys.executable, '-P', '-c', code], capture_output=True, text=True,
                        check=True)

@@ -4,11 +4,12 @@ import math
 
 import numpy as np
 import pytest
+from truth import jacobi_matrix
 
-from pc_robust_ros.core.config import model_from_parameters
 from pc_robust_ros.core.densities import Beta, Normal, Uniform
 from pc_robust_ros.core.galerkin import galerkin
-from pc_robust_ros.core.pc import gauss_rule, generate_expansion, jacobi_matrix, multi_indices
+from pc_robust_ros.core.pc import gauss_rule, generate_expansion, multi_indices
+from pc_robust_ros.params import model_from_parameters
 
 
 @pytest.mark.parametrize(('d', 'p'), [(1, 0), (1, 20), (2, 4), (3, 4), (4, 3)])
@@ -103,8 +104,13 @@ def test_affine_detection(f16):
     assert f16.affine and [t.label for t in s.terms] == ['d']
     np.testing.assert_allclose(s.terms[0].A[0, 2], -7.2748 * 0.4)
     np.testing.assert_allclose(s.terms[0].A[1, 2], 0.9276 * 0.4)
-    mask = f16.affine_entries()['A']
-    assert mask.all()
+    assert all(affine_entry(f16, i, j) for i in range(f16.n) for j in range(f16.n))
     model = _two_parameter_model(f16, '-7.2748*(1 + 0.4*d**2)')
     assert not model.affine
-    assert not model.affine_entries()['A'][0, 2] and model.affine_entries()['A'][1, 2]
+    assert not affine_entry(model, 0, 2) and affine_entry(model, 1, 2)
+
+
+def affine_entry(model, i, j):
+    """Whether A[i, j] is affine in Δ: every dependence term that touches it has degree 1."""
+    return all(t.A[i, j] == 0.0 or (t.exponents is not None and sum(t.exponents) == 1)
+               for t in model.structure.terms)

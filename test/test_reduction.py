@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 from models import flat_model, two_parameter_f16
 
+from pc_robust_ros.core import synthesize
+from pc_robust_ros.core.problem import sample_parameters
 from pc_robust_ros.core.region import hull_vertices, scenario_epsilon
-from pc_robust_ros.core.synthesis import sample_parameters, synthesize
 
 
 @pytest.mark.parametrize(('method', 'kw'), [('pc', {'order': 5}), ('pc', {'order': 20}),
@@ -73,7 +74,7 @@ def test_certified_mass_of_mc_is_the_sample_range(f16):
 
 def test_scenario_epsilon():
     assert scenario_epsilon(25, 2000, 1e-6) == pytest.approx(0.0279, abs=5e-4)
-    for S, eps in ((200, 0.259), (500, 0.109), (1000, 0.055)):  # NUMERICS.md §7
+    for S, eps in ((200, 0.259), (500, 0.109), (1000, 0.055)):  # docs/numerics.md §7
         assert scenario_epsilon(25, S, 1e-6) == pytest.approx(eps, abs=1e-3)
     assert scenario_epsilon(25, 20, 1e-6) == 1.0
     with pytest.raises(ValueError, match='scenario_beta'):

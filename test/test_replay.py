@@ -10,16 +10,10 @@ import pytest
 import rclpy
 from std_msgs.msg import Float64, Float64MultiArray, String
 
-from pc_robust_ros.core.runlog import (
-    FLOAT64,
-    FLOAT64_MULTIARRAY,
-    STATE_LABELS,
-    STRING,
-    RunReader,
-    RunWriter,
-)
-from pc_robust_ros.messages import LATCHED
-from pc_robust_ros.replay import qos_of
+from pc_robust_ros.nodes.messages import LATCHED
+from pc_robust_ros.nodes.replay import qos_of
+from pc_robust_ros.runs import RunReader, RunWriter
+from pc_robust_ros.runs.schema import FLOAT64, FLOAT64_MULTIARRAY, STATE_LABELS, STRING
 
 pytestmark = pytest.mark.ros
 STEPS = 60

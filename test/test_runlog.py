@@ -2,6 +2,7 @@
 metadata, exclusive run names, cut-off files (copied and SIGKILLed), and IO failures."""
 
 import errno
+import json
 import os
 import shutil
 import signal
@@ -22,20 +23,17 @@ from mcap.stream_reader import ReadDataStream, breakup_chunk
 from mcap_ros2._dynamic import serialize_dynamic
 from mcap_ros2.decoder import DecoderFactory
 
-from pc_robust_ros.core import runlog
-from pc_robust_ros.core.runlog import (
-    DIAGNOSTIC_ARRAY,
+from pc_robust_ros.core.result import to_jsonable
+from pc_robust_ros.runs import RunLogError, RunReader, RunWriter, cdr
+from pc_robust_ros.runs import writer as writer_module
+from pc_robust_ros.runs.metadata import model_metadata, versions_metadata
+from pc_robust_ros.runs.schema import (
     FLOAT64,
     FLOAT64_MULTIARRAY,
     GAIN_LABELS,
     MESSAGE_TYPES,
     STATE_LABELS,
     STRING,
-    DiagnosticStatus,
-    RunLogError,
-    RunReader,
-    RunWriter,
-    load_run,
 )
 
 T0 = 1_700_000_000_000_000_000
@@ -63,55 +61,43 @@ def test_float64_multiarray_bytes_match_mcap_ros2(rng, labels):
         layout=NS(dim=[NS(label=labels[0], size=3, stride=12),
                        NS(label=labels[1], size=4, stride=4)], data_offset=0),
         data=M.ravel().tolist()))
-    mine = runlog.encode_matrix(M, labels)
+    mine = cdr.encode_matrix(M, labels)
     assert mine == ref
     back = mcap_ros2_decoder(FLOAT64_MULTIARRAY)(mine)
     assert [(d.label, d.size, d.stride) for d in back.layout.dim] == [
         (labels[0], 3, 12), (labels[1], 4, 4)]
     assert back.layout.data_offset == 0 and list(back.data) == M.ravel().tolist()
-    dec = runlog.decode_float64_multiarray(ref)
+    dec = cdr.decode_float64_multiarray(ref)
     assert dec.labels == labels and np.array_equal(dec.matrix(labels), M)
 
 
-def test_scalar_string_and_diagnostic_bytes_match_mcap_ros2():
+def test_scalar_and_string_bytes_match_mcap_ros2():
     for text in ('', 'hello', '{"tr_y": 1.5, "ok": true}', 'Δ ~ U[-1, 1]'):
-        assert runlog.encode_string(text) == mcap_ros2_encoder(STRING)(NS(data=text))
-        assert runlog.decode_string(mcap_ros2_encoder(STRING)(NS(data=text))) == text
+        assert cdr.encode_string(text) == mcap_ros2_encoder(STRING)(NS(data=text))
+        assert cdr.decode_string(mcap_ros2_encoder(STRING)(NS(data=text))) == text
     for value in (0.0, -1.5, 1e300, float('inf')):
-        assert runlog.encode_float64(value) == mcap_ros2_encoder(FLOAT64)(NS(data=value))
-        assert runlog.decode_float64(runlog.encode_float64(value)) == value
-    status = [DiagnosticStatus(1, 'sim: plants', 'diverged', 'f16', (('diverged', '3'),
-                                                                   ('of', '1000'))),
-              DiagnosticStatus(0, 'sim: gain', '')]
-    stamp = T0 + 123_456_789
-    mine = runlog.encode_diagnostic_array(status, stamp, 'map')
-    ref = mcap_ros2_encoder(DIAGNOSTIC_ARRAY)(NS(
-        header=NS(stamp=NS(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id='map'),
-        status=[NS(level=s.level, name=s.name, message=s.message, hardware_id=s.hardware_id,
-                   values=[NS(key=k, value=v) for k, v in s.values]) for s in status]))
-    assert mine == ref
-    back = runlog.decode_diagnostic_array(ref)
-    assert back.stamp_ns == stamp and back.frame_id == 'map' and back.status == tuple(status)
+        assert cdr.encode_float64(value) == mcap_ros2_encoder(FLOAT64)(NS(data=value))
+        assert cdr.decode_float64(cdr.encode_float64(value)) == value
 
 
 def test_layout_is_checked():
-    good = runlog.encode_float64_multiarray(np.arange(6.0), [('rows', 2, 6), ('cols', 3, 3)])
-    assert runlog.decode_float64_multiarray(good).array.shape == (2, 3)
+    good = cdr.encode_float64_multiarray(np.arange(6.0), [('rows', 2, 6), ('cols', 3, 3)])
+    assert cdr.decode_float64_multiarray(good).array.shape == (2, 3)
     with pytest.raises(ValueError, match='strides must be'):
-        runlog.decode_float64_multiarray(
-            runlog.encode_float64_multiarray(np.arange(6.0), [('rows', 2, 3), ('cols', 3, 1)]))
+        cdr.decode_float64_multiarray(
+            cdr.encode_float64_multiarray(np.arange(6.0), [('rows', 2, 3), ('cols', 3, 1)]))
     with pytest.raises(ValueError, match='data has 5 values'):
-        runlog.decode_float64_multiarray(
-            runlog.encode_float64_multiarray(np.arange(5.0), [('rows', 2, 6), ('cols', 3, 3)]))
+        cdr.decode_float64_multiarray(
+            cdr.encode_float64_multiarray(np.arange(5.0), [('rows', 2, 6), ('cols', 3, 3)]))
     with pytest.raises(ValueError, match='ends inside'):
-        runlog.decode_float64_multiarray(good[:-3])
+        cdr.decode_float64_multiarray(good[:-3])
     with pytest.raises(ValueError, match='little-endian'):
-        runlog.decode_float64_multiarray(b'\x00\x00\x00\x00' + good[4:])
+        cdr.decode_float64_multiarray(b'\x00\x00\x00\x00' + good[4:])
     with pytest.raises(ValueError, match='labels must be'):
-        runlog.decode_float64_multiarray(good).matrix(STATE_LABELS)
+        cdr.decode_float64_multiarray(good).matrix(STATE_LABELS)
     # An offset skips leading values, as MultiArrayLayout documents.
-    offset = runlog.encode_float64_multiarray(np.arange(7.0), [('a', 2, 6), ('b', 3, 3)], 1)
-    assert np.array_equal(runlog.decode_float64_multiarray(offset).array,
+    offset = cdr.encode_float64_multiarray(np.arange(7.0), [('a', 2, 6), ('b', 3, 3)], 1)
+    assert np.array_equal(cdr.decode_float64_multiarray(offset).array,
                           np.arange(1.0, 7.0).reshape(2, 3))
 
 
@@ -137,8 +123,9 @@ def write_run(log_dir, *, steps=50, samples=7, n=5, flush_every=None, chunk_size
         if flush_every and (k + 1) % flush_every == 0:
             w.flush()
     # Written last but logged first: readers order by log time.
-    w.write_json('/sim/report', {'design': 'pc', 'tr_y': 1.25, 'bad': float('nan')},
-                 log_time_ns=T0 - 1)
+    report = {'design': 'pc', 'tr_y': 1.25, 'bad': float('nan')}
+    w.write_string('/sim/report', json.dumps(to_jsonable(report), allow_nan=False,
+                                             sort_keys=True), log_time_ns=T0 - 1)
     if close:
         w.close()
     return w, K, X
@@ -167,12 +154,12 @@ def test_round_trip(tmp_path):
         states = [m for m in msgs if m.topic == '/sim/states']
         assert [m.sequence for m in states] == list(range(50))
         assert all(np.array_equal(m.payload.array, X[k]) for k, m in enumerate(states))
-    run = load_run(w.path)
-    s = run.topics['/sim/states']
+    run = RunReader(w.path)
+    s = run.series('/sim/states')
     assert s.labels == STATE_LABELS and np.array_equal(s.values, X)
     assert np.array_equal(s.log_time_ns, T0 + DT_NS * np.arange(50))
-    assert np.array_equal(run.topics['/sim/time'].values, 0.01 * np.arange(50))
-    assert np.array_equal(run.topics['/sim/gain'].values[0], K)
+    assert np.array_equal(run.series('/sim/time').values, 0.01 * np.arange(50))
+    assert np.array_equal(run.series('/sim/gain').values[0], K)
     with pytest.raises(RunLogError, match='labels must be'):
         RunReader(w.path).series('/sim/states', labels=GAIN_LABELS)
     with pytest.raises(ValueError, match='no such topics'):
@@ -269,9 +256,7 @@ def test_compressed_chunks_read_back(tmp_path, compression):
 
 
 def test_model_and_version_records(tmp_path, f16):
-    import json
-
-    meta = {'model': runlog.model_metadata(f16), 'versions': runlog.versions_metadata()}
+    meta = {'model': model_metadata(f16), 'versions': versions_metadata()}
     with RunWriter(tmp_path, 'pc', metadata=meta) as w:
         pass
     got = RunReader(w.path).metadata
@@ -351,8 +336,8 @@ def test_a_cut_off_file_is_read_up_to_its_last_complete_chunk(tmp_path):
     assert any('zeros' in s for s in r.warnings)
     (w.path / 'metadata.yaml').unlink()
     w.mcap_path.write_bytes(data[:cuts['inside the last chunk']])
-    run = load_run(w.path)
-    assert run.truncated and run.topics['/sim/states'].values.shape[1:] == (7, 5)
+    run = RunReader(w.path)
+    assert run.truncated and run.series('/sim/states').values.shape[1:] == (7, 5)
 
 
 def test_corrupt_files_raise_a_clear_error(tmp_path):
@@ -382,7 +367,8 @@ def test_corrupt_files_raise_a_clear_error(tmp_path):
 CHILD = textwrap.dedent('''
     import sys, time
     import numpy as np
-    from pc_robust_ros.core.runlog import RunWriter, FLOAT64_MULTIARRAY, STATE_LABELS
+    from pc_robust_ros.runs import RunWriter
+    from pc_robust_ros.runs.schema import FLOAT64_MULTIARRAY, STATE_LABELS
     w = RunWriter(sys.argv[1], 'pc', stamp='killed', flush_period_s=None,
                   chunk_size=1 << 30, metadata={'seed': {'seed': '7'}})
     w.add_topic('/sim/states', FLOAT64_MULTIARRAY, labels=STATE_LABELS)
@@ -466,7 +452,7 @@ def test_a_write_failure_keeps_raising_and_leaves_the_flushed_data(tmp_path, mon
     def disk_full(fd, data):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(runlog, '_write_all', disk_full)
+    monkeypatch.setattr(writer_module, '_write_all', disk_full)
     w.write_matrix('/sim/states', X[0], log_time_ns=T0 + 10**9)  # buffered in the chunk
     with pytest.raises(RunLogError, match='disk is full') as info:
         w.flush()

@@ -23,7 +23,7 @@ from pc_robust_ros.core.simulate import (
 @pytest.fixture(scope='module')
 def gain(f16):
     """The PC design of the F-16 (order 5): stabilising on the whole support of Δ."""
-    from pc_robust_ros.core.synthesis import synthesize
+    from pc_robust_ros.core import synthesize
 
     res = synthesize(f16, 'pc', order=5)
     assert res.ok, res.reason

@@ -7,10 +7,10 @@ import pytest
 import scipy.linalg as sla
 from models import flat_model, random_model
 
+from pc_robust_ros.core import SynthesisError, analyze, synthesize
 from pc_robust_ros.core.result import RESULT_KEYS
-from pc_robust_ros.core.synthesis import SynthesisError, analyze, synthesize
 
-# NUMERICS.md §4: F-16, Theorem 3, max tr Y, Δ ~ U[-1, 1].
+# docs/numerics.md §4: F-16, Theorem 3, max tr Y, Δ ~ U[-1, 1].
 REFERENCE = {1: (773.4129, 1090.5), 2: (749.3371, 1205.0), 3: (740.1519, 1257.1),
              5: (733.0808, 1300.7), 10: (728.7584, 1328.8), 20: (727.3276, 1338.4)}
 
@@ -41,7 +41,7 @@ def test_order_zero_is_the_nominal_lqr(f16):
     r = synthesize(f16, 'pc', order=0)
     assert r.trace_y == pytest.approx(np.trace(np.linalg.inv(P)), rel=1e-7)
     assert r.trace_y == pytest.approx(950.7795, rel=1e-6)
-    # tr Y barely weighs the small eigenvalues of Y (NUMERICS.md §3), so P = Y^-1 and
+    # tr Y barely weighs the small eigenvalues of Y (docs/numerics.md §3), so P = Y^-1 and
     # K = W P are known less precisely than tr Y.
     assert np.linalg.norm(r.P - P) <= 1e-4 * np.linalg.norm(P)
     K = -np.linalg.solve(f16.R, B0.T @ P)
@@ -82,7 +82,7 @@ def test_a_second_solver_agrees(rng):
 def test_monte_carlo_lmi_against_an_independent_cvxpy_formulation(rng):
     """The paper's mc:optimal, written directly with cvxpy (-Q^-1, -R^-1 blocks)."""
     cp = pytest.importorskip('cvxpy')
-    from pc_robust_ros.core.synthesis import sample_parameters
+    from pc_robust_ros.core.problem import sample_parameters
 
     model = random_model(rng)
     ours = synthesize(model, 'mc', samples=30, seed=4, reduce=False)
@@ -123,7 +123,7 @@ def test_monte_carlo_trend_and_reproducibility(f16):
 
 def test_result_is_json_with_the_documented_keys(f16):
     r = synthesize(f16, 'mc', samples=50, seed=1)
-    d = json.loads(r.to_json())
+    d = json.loads(json.dumps(r.to_dict(), allow_nan=False))
     assert tuple(d) == RESULT_KEYS
     assert d['method'] == 'mc' and d['samples'] == 50 and d['seed'] == 1 and d['order'] is None
     assert np.asarray(d['K']).shape == (2, 5)
@@ -196,7 +196,7 @@ def test_infeasible_decay_rate_is_reported():
 def test_gaussian_at_high_order_warns_about_unbounded_nodes(f16):
     p = dict(f16.source)
     p['model.uncertainty.densities'] = ['normal(0, 1)']
-    from pc_robust_ros.core.config import model_from_parameters
+    from pc_robust_ros.params import model_from_parameters
 
     model = model_from_parameters(p)
     r = synthesize(model, 'pc', order=20)

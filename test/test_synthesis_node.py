@@ -12,9 +12,9 @@ from rclpy.parameter import Parameter
 from rosutil import get_parameters, running, set_parameters, spin_until, trigger, wait_until
 from std_msgs.msg import Float64MultiArray, String
 
-from pc_robust_ros.core.config import read_parameters
-from pc_robust_ros.core.synthesis import synthesize
-from pc_robust_ros.messages import LATCHED, msg_to_matrix
+from pc_robust_ros.core import synthesize
+from pc_robust_ros.nodes.messages import LATCHED, msg_to_matrix
+from pc_robust_ros.params import read_parameters
 
 pytestmark = pytest.mark.ros
 
@@ -38,7 +38,7 @@ def _overrides(f16_yaml, node='pc_synthesis', **settings):
 
 
 def test_in_process_gain_equals_core(ros, f16_yaml, f16):
-    from pc_robust_ros.synthesis_node import SynthesisNode
+    from pc_robust_ros.nodes.synthesis import SynthesisNode
 
     node = SynthesisNode(parameter_overrides=_overrides(f16_yaml, order=3))
     client = rclpy.create_node('in_process_client')
@@ -256,7 +256,7 @@ def test_demo_launch_file_names():
     (proc,) = [r.kwargs for r in made if 'cmd' in r.kwargs]
     assert proc['cmd'][:3] == ['pc-robust', 'compare', '--latest']
     # The command it runs exists and takes those options.
-    from pc_robust_ros.cli import build_parser
+    from pc_robust_ros.cli.main import build_parser
 
     args = build_parser().parse_args(['compare', '--latest', '3', 'runs'])
     assert args.latest == 3 and args.runs == [Path('runs')]

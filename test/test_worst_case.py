@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from models import flat_model
 
-from pc_robust_ros.core.config import model_from_parameters
-from pc_robust_ros.core.synthesis import SynthesisError, synthesize
+from pc_robust_ros.core import SynthesisError, synthesize
+from pc_robust_ros.params import model_from_parameters
 
 
 def test_f16_worst_case_reference(f16):
@@ -58,7 +58,7 @@ def test_non_affine_worst_case_is_a_grid_not_a_proof():
 
 
 def test_truncated_normal_gives_a_converging_pc_design(f16):
-    # NUMERICS §5: with N(0, 1) the Hermite nodes spread and the design keeps getting
+    # docs/numerics.md §5: with N(0, 1) the Hermite nodes spread and the design keeps getting
     # more conservative; truncated to [-1, 1] it converges to the worst case.
     p = dict(f16.source)
     p['model.uncertainty.densities'] = ['truncated_normal(0, 1, -1, 1)']

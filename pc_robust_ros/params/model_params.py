@@ -28,34 +28,17 @@ doubles, ...), nested maps become dotted names (``model.uncertainty.names``).
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-import yaml
+from pc_robust_ros.core.densities import parse_density
+from pc_robust_ros.core.model import RandomParameter, UncertainModel, check_shape, parse_matrix
 
-from .densities import parse_density
-from .model import RandomParameter, UncertainModel, check_shape, parse_matrix
+from .ros_yaml import ConfigError, read_parameters
+from .share import default_params_file
 
-__all__ = [
-    'ConfigError',
-    'MODEL_KEYS',
-    'read_parameters',
-    'model_parameters',
-    'model_from_parameters',
-    'load_model',
-    'default_params_file',
-    'PACKAGE',
-]
-
-PACKAGE = 'pc_robust_ros'
-WILDCARD = '/**'
-
-
-class ConfigError(ValueError):
-    """A model file or parameter set that is malformed; the message names the key."""
+__all__ = ['MODEL_KEYS', 'model_parameters', 'model_from_parameters', 'load_model']
 
 
 #: The model keys, with the ROS type each takes and what it means.
@@ -75,113 +58,6 @@ MODEL_KEYS: dict[str, tuple[str, str]] = {
     'model.description': ('string', 'free text (optional)'),
 }
 _REQUIRED = [k for k in MODEL_KEYS if k != 'model.description']
-
-
-class _RosLoader(yaml.SafeLoader):
-    """YAML loader that types plain scalars as ROS does (``1e2`` is a double)."""
-
-
-# PyYAML follows YAML 1.1, where ``1.0e2`` (no exponent sign) is a string; ROS's
-# parser reads it as a double. Quoted scalars stay strings, as in ROS.
-_RosLoader.add_implicit_resolver(
-    'tag:yaml.org,2002:float',
-    re.compile(r'^[-+]?(?:\d+\.\d*|\.\d+|\d+)[eE][-+]?\d+$|^[-+]?(?:\d+\.\d*|\.\d+)$'),
-    list('-+0123456789.'),
-)
-
-
-def _ros_type(key: str, value: Any) -> str:
-    """Return the ROS parameter type of a YAML value, enforcing ROS's rules."""
-    if value is None:
-        raise ConfigError(f'{key}: has no value')
-    if isinstance(value, bool):
-        return 'bool'
-    if isinstance(value, int):
-        return 'integer'
-    if isinstance(value, float):
-        return 'double'
-    if isinstance(value, str):
-        return 'string'
-    if isinstance(value, list):
-        if not value:
-            raise ConfigError(f'{key}: empty lists have no ROS type; remove the key '
-                              'or give values')
-        kinds = {_ros_type(key, v) for v in value}
-        if any(k.endswith('_array') for k in kinds):
-            raise ConfigError(f'{key}: nested lists are not ROS parameters')
-        if len(kinds) != 1:
-            raise ConfigError(f'{key}: list mixes {" and ".join(sorted(kinds))} values; ROS needs '
-                              'one type (write 0.0, not 0, in a list of doubles)')
-        return f'{kinds.pop()}_array'
-    raise ConfigError(f'{key}: unsupported value {value!r}')
-
-
-def _flatten(prefix: str, tree: Any, out: dict[str, Any]) -> None:
-    if isinstance(tree, dict):
-        for k, v in tree.items():
-            if not isinstance(k, str) or not k:
-                raise ConfigError(f'{prefix or "<root>"}: parameter names must be strings')
-            _flatten(f'{prefix}.{k}' if prefix else k, v, out)
-        return
-    _ros_type(prefix, tree)
-    out[prefix] = tree
-
-
-def read_parameters(path: str | Path, node: str | None = None) -> dict[str, Any]:
-    """Read a ROS parameter file and return the flat parameters a node would get.
-
-    Parameters
-    ----------
-    path
-        The YAML file.
-    node
-        Node name whose section is merged over the wildcard ``/**`` section;
-        None returns the wildcard section alone.
-
-    Returns
-    -------
-    dict
-        Dotted parameter names to values.
-
-    Raises
-    ------
-    ConfigError
-        If the file is not valid ROS parameter YAML, or the node section is
-        named but absent.
-    """
-    path = Path(path)
-    try:
-        doc = yaml.load(path.read_text(), Loader=_RosLoader)  # noqa: S506 - safe subclass
-    except OSError as exc:
-        raise ConfigError(f'cannot read parameter file {path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f'{path}: not valid YAML: {exc}') from None
-    if not isinstance(doc, dict):
-        raise ConfigError(f'{path}: expected node sections such as "/**:" at the top level')
-    sections: dict[str, dict[str, Any]] = {}
-    for name, body in doc.items():
-        if not isinstance(body, dict) or 'ros__parameters' not in body:
-            raise ConfigError(f'{path}: section {name!r} needs a "ros__parameters:" map')
-        extra = set(body) - {'ros__parameters'}
-        if extra:
-            raise ConfigError(f'{path}: section {name!r} has unknown keys {sorted(extra)}')
-        flat: dict[str, Any] = {}
-        params = body['ros__parameters']
-        if params is None:
-            params = {}
-        if not isinstance(params, dict):
-            raise ConfigError(f'{path}: {name}.ros__parameters must be a map')
-        _flatten('', params, flat)
-        sections[str(name)] = flat
-    merged = dict(sections.get(WILDCARD, {}))
-    if node is not None:
-        keys = [k for k in sections if k.lstrip('/').split('/')[-1] == node and k != WILDCARD]
-        if not keys and node not in ('', WILDCARD):
-            available = ', '.join(k for k in sections if k != WILDCARD) or 'none'
-            raise ConfigError(f'{path}: no section for node {node!r} (sections: {available})')
-        for k in keys:
-            merged.update(sections[k])
-    return merged
 
 
 def model_parameters(params: Mapping[str, Any]) -> dict[str, Any]:
@@ -276,36 +152,6 @@ def model_from_parameters(params: Mapping[str, Any]) -> UncertainModel:
         raise
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
-
-
-def default_params_file() -> Path:
-    """Return the installed ``config/f16.yaml``, the embedded default of every command.
-
-    Raises
-    ------
-    ConfigError
-        If the package's share directory cannot be found.
-    """
-    rel = f'share/{PACKAGE}/config/f16.yaml'
-    candidates: list[Path] = []
-    try:
-        dist = metadata.distribution(PACKAGE)
-        for f in dist.files or []:
-            if str(f).replace('\\', '/').endswith(rel):
-                candidates.append(Path(str(dist.locate_file(f))))
-    except metadata.PackageNotFoundError:
-        pass
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        candidates.append(Path(get_package_share_directory(PACKAGE)) / 'config' / 'f16.yaml')
-    except Exception:  # noqa: BLE001, S110 - ament index absent or not configured
-        pass
-    candidates.append(Path(__file__).resolve().parents[1] / 'config' / 'f16.yaml')
-    for c in candidates:
-        if c.is_file():
-            return c.resolve()
-    raise ConfigError(f'cannot find the default model file {rel}; pass --params FILE')
 
 
 def load_model(path: str | Path | None = None, node: str | None = None) -> UncertainModel:

@@ -12,17 +12,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from .core.compare import (
-    CSV_NAME,
-    DEFAULT_TAIL,
-    JSON_NAME,
-    PLOT_NAMES,
-    REPORT_NAME,
-    CompareError,
-    compare,
-    format_tables,
-    write_outputs,
-)
+from pc_robust_ros.analysis import DEFAULT_TAIL, CompareError, compare
+from pc_robust_ros.report.compare_outputs import CSV_NAME, JSON_NAME, REPORT_NAME, write_outputs
+from pc_robust_ros.report.compare_plots import PLOT_NAMES
+from pc_robust_ros.report.tables import format_tables
 
 __all__ = ['add_arguments', 'run', 'latest_runs', 'DEFAULT_OUT']
 

@@ -18,7 +18,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .core.settings import Setting
+from pc_robust_ros.params import Setting
 
 __all__ = ['LATCHED', 'matrix_to_msg', 'msg_to_matrix', 'descriptor', 'plain']
 

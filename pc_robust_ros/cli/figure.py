@@ -11,28 +11,23 @@ import json
 import sys
 from pathlib import Path
 
-from .core.config import default_params_file, load_model
-from .core.figure import (
-    CSV_NAME,
-    FIGURE_NAME,
-    MAX_REPEATS,
-    SUMMARY_NAME,
-    format_headline,
-    headline,
-    plot_figure,
-    run_sweep,
-    size_statistics,
-    sweep_specs,
-)
-from .core.result import to_jsonable
+from pc_robust_ros.core.result import to_jsonable
+from pc_robust_ros.params import default_params_file, load_model
+from pc_robust_ros.report.figure import FIGURE_NAME, plot_figure
+from pc_robust_ros.sweep.executors import run_sweep
+from pc_robust_ros.sweep.headline import format_headline, headline, size_statistics
+from pc_robust_ros.sweep.solve_log import CSV_NAME
+from pc_robust_ros.sweep.specs import MAX_REPEATS, sweep_specs
 
 __all__ = ['add_arguments', 'run', 'parse_orders', 'parse_samples', 'DEFAULT_ORDERS',
-           'DEFAULT_SAMPLES', 'DEFAULT_OUT']
+           'DEFAULT_SAMPLES', 'DEFAULT_OUT', 'SUMMARY_NAME']
 
 DEFAULT_ORDERS = '1-20'
 DEFAULT_SAMPLES = '5,10,50,100,200,500,1000,1500,2000'
 DEFAULT_REPEATS = 100
 DEFAULT_OUT = Path('runs') / 'figure'
+#: The file of the sweep's headline and statistics in the output directory.
+SUMMARY_NAME = 'summary.json'
 
 
 def _int(text: str, option: str) -> int:

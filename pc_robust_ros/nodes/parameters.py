@@ -10,8 +10,14 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from .core.config import MODEL_KEYS, ConfigError, default_params_file, read_parameters
-from .core.settings import Setting
+from pc_robust_ros.params import (
+    MODEL_KEYS,
+    ConfigError,
+    Setting,
+    default_params_file,
+    read_parameters,
+)
+
 from .messages import descriptor, plain
 
 __all__ = ['declare_parameters', 'model_parameters', 'proposed_model', 'run_node', 'ROS_OWN']

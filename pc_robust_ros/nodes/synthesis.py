@@ -3,7 +3,7 @@
 Interface
 ---------
 - parameters: the ``model.*`` keys of the model file and the synthesis settings
-  (:data:`pc_robust_ros.core.settings.SYNTHESIS_SETTINGS`);
+  (:data:`pc_robust_ros.params.SYNTHESIS_SETTINGS`);
 - service ``~/synthesize`` (std_srvs/Trigger): solve with the current parameters,
   answer after the gain is published; a call during a solve is answered at once
   with ``busy: ...``;
@@ -38,13 +38,17 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from .core.config import (
+from pc_robust_ros.core.names import Status
+from pc_robust_ros.params import (
+    SYNTHESIS_SETTINGS,
     ConfigError,
+    check_setting,
+    design_arguments,
     model_from_parameters,
 )
-from .core.settings import SYNTHESIS_SETTINGS, check_setting, design_arguments
+
 from .messages import LATCHED, matrix_to_msg, plain
-from .node_params import declare_parameters, model_parameters, proposed_model, run_node
+from .parameters import declare_parameters, model_parameters, proposed_model, run_node
 
 __all__ = ['SynthesisNode', 'main', 'solve_job']
 
@@ -53,18 +57,18 @@ _SETTING_NAMES = {s.name for s in SYNTHESIS_SETTINGS}
 
 def solve_job(model_params: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any]:
     """Run one synthesis (in the worker process); return the result as JSON values."""
-    from .core.synthesis import SynthesisError, synthesize
+    from pc_robust_ros.core import SynthesisError, synthesize
 
     model = model_from_parameters(model_params)
     try:
         r = synthesize(model, settings['method'], **design_arguments(settings))
     except (SynthesisError, ValueError) as exc:
-        return {'status': 'error', 'reason': str(exc), 'K': None}
+        return {'status': Status.ERROR.value, 'reason': str(exc), 'K': None}
     return r.to_dict()
 
 
 def _warm_up() -> bool:
-    import pc_robust_ros.core.synthesis  # noqa: F401 - import numpy, scipy, clarabel once
+    import pc_robust_ros.core  # noqa: F401 - import numpy, scipy, clarabel once
 
     return True
 
@@ -183,12 +187,12 @@ class SynthesisNode(Node):
                 if self._closing:
                     return False, 'shutting down: the synthesis was stopped, nothing published'
                 self._pool = self._new_pool()
-                result = {'status': 'error', 'reason': f'the solver process died ({exc})',
-                          'K': None}
+                result = {'status': Status.ERROR.value,
+                          'reason': f'the solver process died ({exc})', 'K': None}
             wall = time.perf_counter() - t0
             if self._closing:
                 return False, 'shutting down: the result was not published'
-            ok = result.get('status') == 'optimal' and result.get('K') is not None
+            ok = result.get('status') == Status.OPTIMAL and result.get('K') is not None
             report = dict(result)
             report['parameters'] = {**settings, **model_params}
             report['model_hash'] = model.hash
@@ -218,20 +222,21 @@ class SynthesisNode(Node):
     def _publish_diagnostics(self) -> None:
         with self._state_lock:
             last = self._last
-        st = DiagnosticStatus(name=f'{self.get_name()}: synthesis',
-                              hardware_id=self._model.hash)
+        status = DiagnosticStatus(name=f'{self.get_name()}: synthesis',
+                                  hardware_id=self._model.hash)
         busy = self._busy.locked()
         if last is None:
-            st.level, st.message = DiagnosticStatus.OK, 'no synthesis yet'
-        elif last.get('status') == 'optimal':
+            status.level, status.message = DiagnosticStatus.OK, 'no synthesis yet'
+        elif last.get('status') == Status.OPTIMAL:
             v = last.get('verification') or {}
             stable = v.get('robustly_stable', False)
-            st.level = DiagnosticStatus.OK if stable else DiagnosticStatus.WARN
-            st.message = ('optimal' if stable else
-                          'optimal, but the gain is not stable over the whole support')
+            status.level = DiagnosticStatus.OK if stable else DiagnosticStatus.WARN
+            status.message = (f'{Status.OPTIMAL}' if stable else
+                              f'{Status.OPTIMAL}, but the gain is not stable over the whole '
+                              'support')
         else:
-            st.level = DiagnosticStatus.ERROR
-            st.message = f'{last.get("status")}: gain not updated'
+            status.level = DiagnosticStatus.ERROR
+            status.message = f'{last.get("status")}: gain not updated'
         values = {'busy': busy}
         if last is not None:
             v = last.get('verification') or {}
@@ -245,8 +250,9 @@ class SynthesisNode(Node):
                 'method': last.get('method'), 'model_hash': last.get('model_hash'),
                 'reason': last.get('reason') or '',
             })
-        st.values = [KeyValue(key=k, value='' if v is None else str(v)) for k, v in values.items()]
-        arr = DiagnosticArray(status=[st])
+        status.values = [KeyValue(key=k, value='' if v is None else str(v))
+                         for k, v in values.items()]
+        arr = DiagnosticArray(status=[status])
         arr.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(arr)
 
@@ -262,7 +268,7 @@ class SynthesisNode(Node):
 
 def _one_line(result: dict[str, Any]) -> str:
     status = result.get('status')
-    if status == 'optimal' and result.get('trace_y') is not None:
+    if status == Status.OPTIMAL and result.get('trace_y') is not None:
         return (f'{status}: tr Y = {result["trace_y"]:.6f}, ||P|| = {result["p_norm"]:.2f}, '
                 f'solve {1e3 * result["solve_time_s"]:.1f} ms')
     reason = str(result.get('reason') or '').splitlines()[0] if result.get('reason') else ''

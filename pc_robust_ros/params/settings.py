@@ -13,6 +13,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from pc_robust_ros.core.names import Formulation, Method, Objective, Truncation
+
 __all__ = ['Setting', 'SYNTHESIS_SETTINGS', 'SIM_SETTINGS', 'check_setting', 'resolve_settings',
            'design_arguments']
 
@@ -103,11 +105,11 @@ SYNTHESIS_SETTINGS: tuple[Setting, ...] = (
     Setting('method', 'string', 'pc',
             'design method: pc (polynomial chaos), mc (Monte-Carlo samples), '
             'worst_case (vertices of the support box)',
-            choices=('pc', 'mc', 'worst_case')),
+            choices=Method.values()),
     Setting('order', 'integer', 5, 'polynomial-chaos order p (method pc)', low=0, high=60),
     Setting('truncation', 'string', 'total',
             'PC basis truncation: total degree or tensor product (method pc)',
-            choices=('total', 'tensor')),
+            choices=Truncation.values()),
     Setting('samples', 'integer', 200, 'number of sampled plants S (method mc)',
             low=1, high=1_000_000),
     Setting('seed', 'integer', 0, 'seed of the Monte-Carlo samples (method mc)',
@@ -115,7 +117,7 @@ SYNTHESIS_SETTINGS: tuple[Setting, ...] = (
     Setting('objective', 'string', 'trace_y',
             'Theorem 3 objective: trace_y (maximise tr Y, the paper) or trace_p '
             '(minimise tr P, the expected-cost bound)',
-            choices=('trace_y', 'trace_p')),
+            choices=Objective.values()),
     Setting('theorem', 'integer', 3,
             '3: optimal gain (Theorem 3); 2: a gain with a certified decay rate (Theorem 2)',
             choices=(2, 3)),
@@ -130,7 +132,7 @@ SYNTHESIS_SETTINGS: tuple[Setting, ...] = (
     Setting('formulation', 'string', 'auto',
             'LMI form: auto, split (exact node blocks), coupled (block-sparse), '
             'dense (the paper as written)',
-            choices=('auto', 'split', 'coupled', 'dense')),
+            choices=Formulation.values()),
     Setting('reduce', 'bool', True,
             'keep only the convex-hull vertices of the nodes or samples where that is exact'),
     Setting('scenario_beta', 'double', 1e-6,

@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 import random
 import signal
@@ -22,7 +23,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-__all__ = ['DESIGNS', 'run_demo']
+from .common import params_arg, params_file
+
+__all__ = ['DESIGNS', 'run_demo', 'add_arguments', 'run']
 
 #: The synthesis nodes of the demo, as in config/f16.yaml.
 DESIGNS = ('pc_synthesis', 'mc_synthesis', 'wc_synthesis')
@@ -90,7 +93,7 @@ def _new_runs(runs_dir: Path, before: set[str]) -> list[Path]:
 def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float = 150.0
              ) -> int:
     """Run the demo; return the exit code (0 on success)."""
-    from .core.config import load_model
+    from pc_robust_ros.params import load_model
 
     t_start = time.monotonic()
     runs_dir = runs_dir.resolve()
@@ -114,7 +117,7 @@ def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float 
     from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
 
-    from .messages import LATCHED, msg_to_matrix
+    from pc_robust_ros.nodes.messages import LATCHED, msg_to_matrix
 
     rclpy.init()
     node = rclpy.create_node('pc_robust_demo')
@@ -192,11 +195,23 @@ def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float 
 
 
 def _compare(runs: list[Path], out: Path) -> int:
-    import argparse
-
-    from . import compare_cli
+    from . import compare
 
     parser = argparse.ArgumentParser()
-    compare_cli.add_arguments(parser)
+    compare.add_arguments(parser)
     args = parser.parse_args([*map(str, runs), '--out', str(out)])
-    return int(compare_cli.run(args))
+    return int(compare.run(args))
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the options of ``pc-robust demo``."""
+    params_arg(p, node=None)
+    p.add_argument('--runs', type=Path, default=Path('runs'),
+                   help='directory of the run logs and the comparison (default: runs)')
+    p.add_argument('--timeout', type=float, default=150.0,
+                   help='seconds allowed for the whole demo (default 150)')
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the main job on the embedded F-16 default: ROS nodes, runs, comparison."""
+    return run_demo(params_file(args).resolve(), args.runs, args.timeout)

@@ -3,7 +3,7 @@
 Interface
 ---------
 - parameters: the ``model.*`` keys (the same model section as the synthesis
-  nodes) and :data:`pc_robust_ros.core.settings.SIM_SETTINGS`;
+  nodes) and :data:`pc_robust_ros.params.SIM_SETTINGS`;
 - subscribes to every topic of ``gain_topics`` (latched), and to the ``report``
   topic beside each; every new gain starts a run for that design;
 - publishes, per run: ``~/states`` (S x n, dims ``samples``/``states``, one message
@@ -37,44 +37,23 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, Float64MultiArray, String
 
-from . import __version__
-from .core.config import ConfigError, model_from_parameters
-from .core.result import design_name
-from .core.runlog import (
-    FLOAT64,
-    FLOAT64_MULTIARRAY,
-    INPUT_LABELS,
-    STATE_LABELS,
-    STRING,
-    RunLogError,
-    RunWriter,
-    model_metadata,
-    versions_metadata,
-)
-from .core.settings import SIM_SETTINGS, check_setting
-from .core.simulate import BatchSimulator, draw_deltas, draw_initial_states
-from .messages import LATCHED, matrix_to_msg, msg_to_matrix, plain
-from .node_params import declare_parameters, model_parameters, proposed_model, run_node
+from pc_robust_ros import __version__
+from pc_robust_ros.core.simulate import BatchSimulator, draw_deltas, draw_initial_states
+from pc_robust_ros.params import SIM_SETTINGS, ConfigError, check_setting, model_from_parameters
+from pc_robust_ros.runs import RunLogError
+from pc_robust_ros.runs.schema import INPUT_LABELS, SAMPLE_LABELS, STATE_LABELS
+from pc_robust_ros.runs.simulation import SimulationLog, design_label, report_topic
 
-__all__ = ['SimulatorNode', 'main', 'design_label']
+from .messages import LATCHED, matrix_to_msg, msg_to_matrix, plain
+from .parameters import declare_parameters, model_parameters, proposed_model, run_node
+
+__all__ = ['SimulatorNode', 'main']
 
 _SETTING_NAMES = {s.name for s in SIM_SETTINGS}
 # Settings a running node can take only at the next start: they fix the shared draws.
 _FIXED = {'samples', 'seed', 'x0', 'x0_mode', 'x0_cov', 'gain_topics'}
 #: States and inputs: reliable with a bounded queue (high rate, large messages).
 STATES_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-SAMPLE_LABELS = ('samples', 'parameters')
-
-
-def design_label(topic: str, report: dict[str, Any] | None) -> str:
-    """Return a run's design name: from the synthesis report, else the gain topic's node."""
-    base = topic.strip('/').split('/')[0] if topic.strip('/') else 'design'
-    return design_name(report, for_path=True) or base
-
-
-def _report_topic(gain_topic: str) -> str:
-    head, _, last = gain_topic.rpartition('/')
-    return f'{head}/report' if last == 'gain' else f'{gain_topic}_report'
 
 
 @dataclass
@@ -122,18 +101,19 @@ class SimulatorNode(Node):
             self.create_subscription(Float64MultiArray, topic,
                                      lambda msg, t=topic: self._on_gain(t, msg), LATCHED,
                                      callback_group=group)
-            rt = _report_topic(topic)
+            rt = report_topic(topic)
             self.create_subscription(String, rt, lambda msg, t=topic: self._on_report(t, msg),
                                      LATCHED, callback_group=group)
         self.create_timer(1.0, self._publish_diagnostics,
                           callback_group=MutuallyExclusiveCallbackGroup())
         self._worker = threading.Thread(target=self._work, name='f16_sim-runs', daemon=True)
         self._worker.start()
-        st = self._settings
+        settings = self._settings
         self.get_logger().info(
-            f'ready: model {self._model.hash}, {st["samples"]} plants (seed {st["seed"]}), '
-            f'dt {st["dt"]:g} s, {self.steps} steps per run; following '
-            + ', '.join(st['gain_topics']))
+            f'ready: model {self._model.hash}, {settings["samples"]} plants '
+            f'(seed {settings["seed"]}), '
+            f'dt {settings["dt"]:g} s, {self.steps} steps per run; following '
+            + ', '.join(settings['gain_topics']))
 
     # -- parameters ------------------------------------------------------------
     @property
@@ -142,25 +122,25 @@ class SimulatorNode(Node):
         return max(1, int(round(self._settings['duration'] / self._settings['dt'])))
 
     def _draw(self) -> tuple[np.ndarray, np.ndarray]:
-        st = self._settings
+        settings = self._settings
         n = self._model.n
-        rng = np.random.default_rng(st['seed'])
-        deltas = draw_deltas(rng, self._model, st['samples'])
+        rng = np.random.default_rng(settings['seed'])
+        deltas = draw_deltas(rng, self._model, settings['samples'])
         # Unset x0: all ones for a fixed start; a zero mean for random starts, so
         # that E[x0 x0^T] is the covariance (identity by default) and the mean cost
         # estimates E[tr P_Δ(K)] weighted by it.
-        x0 = st['x0'] if st['x0'] is not None else (
-            np.ones(n) if st['x0_mode'] == 'fixed' else np.zeros(n))
+        x0 = settings['x0'] if settings['x0'] is not None else (
+            np.ones(n) if settings['x0_mode'] == 'fixed' else np.zeros(n))
         if len(x0) != n:
             raise ConfigError(f'x0 must have {n} entries (one per state), got {len(x0)}')
         cov = None
-        if st['x0_cov'] is not None:
-            if len(st['x0_cov']) != n * n:
+        if settings['x0_cov'] is not None:
+            if len(settings['x0_cov']) != n * n:
                 raise ConfigError(f'x0_cov must have {n}x{n} = {n * n} entries, got '
-                                  f'{len(st["x0_cov"])}')
-            cov = np.reshape(st['x0_cov'], (n, n))
+                                  f'{len(settings["x0_cov"])}')
+            cov = np.reshape(settings['x0_cov'], (n, n))
         try:
-            x0s = draw_initial_states(rng, st['samples'], n, st['x0_mode'], x0, cov)
+            x0s = draw_initial_states(rng, settings['samples'], n, settings['x0_mode'], x0, cov)
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
         return deltas, x0s
@@ -238,32 +218,16 @@ class SimulatorNode(Node):
                 self.get_logger().error(f'run for {run.topic} failed: {type(exc).__name__}: '
                                         f'{exc}')
 
-    def _open_log(self, design: str, info: dict[str, Any]) -> RunWriter | None:
+    def _open_log(self, design: str, info: dict[str, Any]) -> SimulationLog | None:
         log_dir = self._settings['log_dir']
         if not log_dir:
             return None
         try:
-            writer = RunWriter(log_dir, design, metadata={
-                'model': model_metadata(self._model), 'versions': {
-                    **versions_metadata(), 'pc_robust_ros': __version__},
-                'seed': {'seed': str(self._settings['seed']),
-                         'samples': str(self._settings['samples'])},
-                'run': {k: json.dumps(v) for k, v in info.items()}})
-            name = self.get_fully_qualified_name()
-            for topic, kind, qos, labels in (
-                    (f'{name}/states', FLOAT64_MULTIARRAY, 'reliable', STATE_LABELS),
-                    (f'{name}/inputs', FLOAT64_MULTIARRAY, 'reliable', INPUT_LABELS),
-                    (f'{name}/mean_square', FLOAT64, 'reliable', None),
-                    (f'{name}/run_info', STRING, 'latched', None),
-                    (f'{name}/samples', FLOAT64_MULTIARRAY, 'latched', SAMPLE_LABELS),
-                    (f'{name}/initial_state', FLOAT64_MULTIARRAY, 'latched', STATE_LABELS),
-                    (info['gain_topic'], FLOAT64_MULTIARRAY, 'latched', ('rows', 'cols')),
-                    (_report_topic(info['gain_topic']), STRING, 'latched', None)):
-                writer.add_topic(topic, kind, qos=qos, labels=labels)
+            return SimulationLog(log_dir, design, node=self.get_fully_qualified_name(),
+                                 model=self._model, info=info, version=__version__)
         except RunLogError as exc:
             self._logging_failed(exc)
             return None
-        return writer
 
     def _logging_failed(self, exc: RunLogError) -> None:
         msg = f'run logging failed, simulation goes on unlogged: {exc}'
@@ -275,47 +239,48 @@ class SimulatorNode(Node):
     def _simulate(self, run: _Run) -> None:
         report, report_text = self._report_for(run)
         with self._lock:
-            st = dict(self._settings)
+            settings = dict(self._settings)
         design = design_label(run.topic, report)
         steps = self.steps
-        sim = BatchSimulator(self._model, run.K, self._deltas, self._x0, st['dt'],
-                             st['divergence'])
+        sim = BatchSimulator(self._model, run.K, self._deltas, self._x0, settings['dt'],
+                             settings['divergence'])
         start = self.get_clock().now()
         run_id = f'{start.nanoseconds // 1_000_000}_{design}'
         info = {'run_id': run_id, 'design': design, 'gain_topic': run.topic,
-                'gain': run.K.tolist(), 'seed': st['seed'], 'samples': st['samples'],
-                'dt': st['dt'], 'steps': steps, 'duration': steps * st['dt'],
+                'gain': run.K.tolist(), 'seed': settings['seed'], 'samples': settings['samples'],
+                'dt': settings['dt'], 'steps': steps, 'duration': steps * settings['dt'],
                 'model_hash': self._model.hash, 'start_stamp_ns': start.nanoseconds,
-                'x0_mode': st['x0_mode'], 'divergence': st['divergence'],
-                'report_topic': _report_topic(run.topic),
+                'x0_mode': settings['x0_mode'], 'divergence': settings['divergence'],
+                'report_topic': report_topic(run.topic),
                 'has_report': report is not None}
-        writer = self._open_log(design, info)
-        if writer is not None:
-            info['log_path'] = str(writer.path)
-        name = self.get_fully_qualified_name()
+        log = self._open_log(design, info)
+        if log is not None:
+            info['log_path'] = str(log.path)
         with self._lock:
             self._current = {'design': design, 'run_id': run_id, 'step': 0, 'steps': steps}
 
-        def log(fn: str, topic: str, *args: Any, t_ns: int) -> None:
-            nonlocal writer
-            if writer is None:
+        def write(fn: str, *args: Any) -> None:
+            # A logging failure is reported once; the simulation goes on unlogged.
+            nonlocal log
+            if log is None:
                 return
             try:
-                getattr(writer, fn)(topic, *args, log_time_ns=t_ns, publish_time_ns=t_ns)
+                getattr(log, fn)(*args)
             except RunLogError as exc:
                 self._logging_failed(exc)
-                writer.close()
-                writer = None
+                log.close()
+                log = None
 
         path = None
         try:
-            self._run_steps(run, report, report_text, sim, st, info, steps, log, name, start)
+            self._run_steps(run, report_text if report is not None else None, sim, settings, info,
+                            steps, write, start)
         finally:
             # Whatever happened (a stop, a failed publish), finish the file properly.
-            if writer is not None:
+            if log is not None:
                 try:
-                    writer.close()
-                    path = str(writer.path)
+                    log.close()
+                    path = str(log.path)
                 except RunLogError as exc:
                     self._logging_failed(exc)
         summary = {'design': design, 'run_id': run_id, 'steps': sim.k, 'log': path,
@@ -331,25 +296,21 @@ class SimulatorNode(Node):
             f'stable, {summary["diverged"]} diverged' + (f', logged to {path}' if path else ''))
         self._publish_diagnostics()
 
-    def _run_steps(self, run: _Run, report: dict[str, Any] | None, report_text: str,
-                   sim: BatchSimulator, st: dict[str, Any], info: dict[str, Any], steps: int,
-                   log: Any, name: str, start: Any) -> None:
+    def _run_steps(self, run: _Run, report_text: str | None, sim: BatchSimulator,
+                   settings: dict[str, Any], info: dict[str, Any], steps: int, write: Any,
+                   start: Any) -> None:
         now = start.nanoseconds
         info_text = json.dumps(info)
         self._info_pub.publish(String(data=info_text))
         self._samples_pub.publish(matrix_to_msg(self._deltas, SAMPLE_LABELS))
         self._x0_pub.publish(matrix_to_msg(self._x0, STATE_LABELS))
-        log('write_matrix', run.topic, run.K, t_ns=run.received_ns)
-        if report is not None:
-            log('write_string', _report_topic(run.topic), report_text, t_ns=run.received_ns)
-        log('write_string', f'{name}/run_info', info_text, t_ns=now)
-        log('write_matrix', f'{name}/samples', self._deltas, t_ns=now)
-        log('write_matrix', f'{name}/initial_state', self._x0, t_ns=now)
+        write('write_design', run.K, report_text, run.received_ns)
+        write('write_start', info_text, self._deltas, self._x0, now)
         period = 0.0
-        if st['publish_rate'] > 0:
-            period = 1.0 / st['publish_rate']
-        elif st['real_time_factor'] > 0:
-            period = st['dt'] / st['real_time_factor']
+        if settings['publish_rate'] > 0:
+            period = 1.0 / settings['publish_rate']
+        elif settings['real_time_factor'] > 0:
+            period = settings['dt'] / settings['real_time_factor']
         t_wall = time.monotonic()
         for k in range(1, steps + 1):
             if self._stop.is_set():
@@ -360,9 +321,7 @@ class SimulatorNode(Node):
             self._states_pub.publish(matrix_to_msg(x, STATE_LABELS))
             self._inputs_pub.publish(matrix_to_msg(u, INPUT_LABELS))
             self._ms_pub.publish(Float64(data=ms))
-            log('write_matrix', f'{name}/states', x, t_ns=now)
-            log('write_matrix', f'{name}/inputs', u, t_ns=now)
-            log('write_float64', f'{name}/mean_square', ms, t_ns=now)
+            write('write_step', x, u, ms, now)
             if k % 100 == 0:
                 with self._lock:
                     if self._current is not None:
@@ -378,15 +337,15 @@ class SimulatorNode(Node):
         with self._lock:
             cur, last = self._current, self._last_run
             log_error, rejected, done = self._log_error, self._rejected, self._runs_done
-        st = DiagnosticStatus(name=f'{self.get_name()}: simulation',
-                              hardware_id=self._model.hash)
+        status = DiagnosticStatus(name=f'{self.get_name()}: simulation',
+                                  hardware_id=self._model.hash)
         if log_error:
-            st.level, st.message = DiagnosticStatus.ERROR, log_error
+            status.level, status.message = DiagnosticStatus.ERROR, log_error
         elif rejected:
-            st.level, st.message = DiagnosticStatus.WARN, rejected
+            status.level, status.message = DiagnosticStatus.WARN, rejected
         else:
-            st.level = DiagnosticStatus.OK
-            st.message = (f'running {cur["design"]}' if cur else f'{done} runs done')
+            status.level = DiagnosticStatus.OK
+            status.message = (f'running {cur["design"]}' if cur else f'{done} runs done')
         values: dict[str, Any] = {'runs_done': done, 'queued': self._queue.qsize(),
                                   'log_dir': self._settings['log_dir']}
         if cur:
@@ -394,8 +353,9 @@ class SimulatorNode(Node):
                            'steps': cur['steps']})
         if last:
             values.update({f'last_{k}': v for k, v in last.items()})
-        st.values = [KeyValue(key=k, value='' if v is None else str(v)) for k, v in values.items()]
-        arr = DiagnosticArray(status=[st])
+        status.values = [KeyValue(key=k, value='' if v is None else str(v))
+                         for k, v in values.items()]
+        arr = DiagnosticArray(status=[status])
         arr.header.stamp = self.get_clock().now().to_msg()
         try:
             self._diag_pub.publish(arr)

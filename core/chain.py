@@ -1,0 +1,181 @@
+"""Solving a posed LMI: a chain of solver attempts in several coordinates.
+
+An attempt that ends ``optimal`` (or ``infeasible``, a certificate too) ends the
+chain; anything else is logged and the next attempt runs:
+
+1. Clarabel in the best coordinates;
+2. cvxopt, an independent interior-point solver that copes better with the
+   degenerate optima of many nearly redundant blocks (unreduced sample sets),
+   in each set of coordinates;
+3. both again in coordinates re-centred on Clarabel's approximate solution,
+   for problems whose solution lies far from the nominal one (large decay rates).
+
+With one solver named, only that solver is used, in every set of coordinates.
+The :class:`Attempt` that comes back says which attempt answered and what was
+tried before it; an answer that is not optimal is never reported as a gain.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .blocks import Layout
+from .names import Status
+from .scaling import Scaling, recentred
+from .sdp import SDP, SolveOutcome, sym_from_coords
+from .solvers import SOLVERS, solve_sdp
+
+__all__ = ['Program', 'Attempt', 'solve_chain', 'SOLVER_CHOICES']
+
+FloatArray = NDArray[np.float64]
+
+#: The values of the ``solver`` setting.
+SOLVER_CHOICES = ('auto', *SOLVERS)
+
+
+@dataclass(frozen=True)
+class Program:
+    """An SDP and the layout of its decision vector."""
+
+    sdp: SDP
+    layout: Layout
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """The attempt that ended a chain, and what the chain tried.
+
+    Attributes
+    ----------
+    outcome
+        What the solver returned.
+    scaling
+        The coordinates the program was posed in.
+    program
+        The program solved.
+    log
+        One line per attempt of the chain, this one last.
+    time_s
+        Time inside the solvers over the whole chain.
+    """
+
+    outcome: SolveOutcome
+    scaling: Scaling
+    program: Program
+    log: tuple[str, ...]
+    time_s: float
+
+    @property
+    def ok(self) -> bool:
+        """Return True for an optimal solve."""
+        return self.outcome.ok
+
+    @property
+    def status(self) -> Status:
+        """Return the outcome's status."""
+        return self.outcome.status
+
+    def variable(self, name: str) -> FloatArray:
+        """Return the solution's coordinates of one variable (requires a solution)."""
+        assert self.outcome.x is not None
+        return self.outcome.x[self.program.layout.slices[name]]
+
+    @property
+    def Yz(self) -> FloatArray:
+        """Return Y in the attempt's coordinates."""
+        return sym_from_coords(self.variable('y'), self.scaling.L.shape[0])
+
+    @property
+    def Wz(self) -> FloatArray:
+        """Return W in the attempt's coordinates."""
+        m = self.scaling.Rhi.shape[0]
+        return self.variable('w').reshape(m, -1)
+
+    def trace_p(self) -> float:
+        """Return tr P = tr Y^-1 in the model's coordinates."""
+        sc = self.scaling
+        return float(np.trace(sc.Li.T @ np.linalg.inv(self.Yz) @ sc.Li))
+
+    def singular_y(self, ratio: float) -> bool:
+        """Return True when the optimal Y_z has eigenvalues spanning more than ``1/ratio``."""
+        if not self.ok or self.outcome.x is None:
+            return False
+        w = np.linalg.eigvalsh(self.Yz)
+        return bool(w[0] <= ratio * max(w[-1], 1e-300))
+
+    def after(self, earlier: Attempt) -> Attempt:
+        """Return this attempt with the log and solver time of ``earlier`` in front."""
+        return Attempt(self.outcome, self.scaling, self.program, earlier.log + self.log,
+                       earlier.time_s + self.time_s)
+
+    def solver_label(self) -> str:
+        """Return the solver that answered, stating any fallback."""
+        names = [e.split(' ')[0] for e in self.log]
+        if len(names) <= 1:
+            return names[0] if names else ''
+        tried = ', '.join(e.split(' [')[0] for e in self.log[:-1])
+        return f'{names[-1]} (fallback after {tried})'
+
+
+def _check_solver(solver: str) -> None:
+    if solver not in SOLVER_CHOICES:
+        raise ValueError(f'solver must be one of {", ".join(map(repr, SOLVER_CHOICES))}, '
+                         f'got {solver!r}')
+
+
+def solve_chain(build: Callable[[Scaling], Program], scalings: list[Scaling],
+                solver: str = 'auto') -> Attempt:
+    """Solve ``build(scaling)`` in a chain of attempts (see the module docstring).
+
+    Parameters
+    ----------
+    build
+        The program in given coordinates.
+    scalings
+        The coordinates to try, best first.
+    solver
+        ``'auto'`` (the chain) or one backend name.
+
+    Returns
+    -------
+    Attempt
+        The first optimal or infeasible attempt; otherwise the first attempt, with
+        the whole log.
+    """
+    _check_solver(solver)
+    log: list[str] = []
+    total = 0.0
+    first: tuple[SolveOutcome, Scaling, Program] | None = None
+    seed: tuple[Scaling, FloatArray] | None = None
+
+    def attempts() -> Iterator[tuple[str, Scaling]]:
+        if solver == 'auto':
+            yield 'clarabel', scalings[0]
+            for sc in scalings:
+                yield 'cvxopt', sc
+        else:
+            for sc in scalings:
+                yield solver, sc
+        rec = recentred(*seed) if seed is not None else None
+        if rec is not None:
+            for name in (('clarabel', 'cvxopt') if solver == 'auto' else (solver,)):
+                yield name, rec
+
+    for name, sc in attempts():
+        program = build(sc)
+        out = solve_sdp(program.sdp, name)
+        total += out.solve_time_s
+        log.append(f'{name} ({sc.name} scaling): {out.status} [{out.detail}]')
+        if out.status in (Status.OPTIMAL, Status.INFEASIBLE):
+            return Attempt(out, sc, program, tuple(log), total)
+        if first is None:
+            first = (out, sc, program)
+        if seed is None and out.x is not None and name == 'clarabel':
+            n = sc.L.shape[0]
+            seed = (sc, sym_from_coords(out.x[program.layout.slices['y']], n))
+    assert first is not None
+    return Attempt(*first, tuple(log), total)

@@ -1,0 +1,237 @@
+"""Posing a design: where the LMI is imposed, and in which form.
+
+A design imposes one LMI in a common (Y, W) either at a set of points (Gauss
+nodes, samples, box vertices: the *split* form, one small block per point) or on
+the Galerkin-projected system as one block (the *coupled* form, or the paper's
+*dense* form as written). :func:`pose` makes that choice and builds the points or
+the Galerkin model; for block-wise forms it keeps only the points that matter
+(the hull vertices, :mod:`pc_robust_ros.core.region`).
+
+Why the split is exact: for affine dependence and an orthonormal basis the
+Galerkin matrices T_k = E[Φ Φᵀ Δ_k] commute (for one parameter T is the Jacobi
+matrix of the density), so the congruence with their common eigenvectors turns
+Ā into blkdiag(A(λ_j)) and leaves I ⊗ Y, I ⊗ W, Q̄ and R̄ unchanged: the order-N
+LMI *is* the LMI at the N + 1 Gauss nodes λ_j. Total-degree bases in several
+parameters and non-affine dependence break the commutation; they need the
+coupled form.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import SynthesisError
+from .galerkin import GalerkinModel, galerkin
+from .model import UncertainModel
+from .names import Formulation, Method, Truncation
+from .pc import gauss_rule, generate_expansion
+from .region import PointSet, reduce_points
+from .sdp import SDP
+
+__all__ = ['Problem', 'pose', 'sample_parameters', 'blocks_info']
+
+FloatArray = NDArray[np.float64]
+
+#: Points per parameter of the worst-case grid for non-affine dependence, by d.
+_GRID = {1: 401, 2: 41, 3: 15, 4: 9}
+_GRID_DEFAULT = 5
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Where and in which form a design's LMI is imposed.
+
+    Attributes
+    ----------
+    method, formulation
+        The design method and the LMI form chosen.
+    points
+        The points of a block-wise form (after any hull reduction); None for the
+        coupled and dense forms.
+    all_points
+        The points before the reduction (the same object without one).
+    gal
+        The Galerkin model (PC designs), else None.
+    info
+        What was chosen and why (basis size, commutator, grid), for the result.
+    notes
+        Warnings for the user (unbounded densities, grids that are not proofs).
+    reduction
+        The hull reduction's figures, when one was made.
+    """
+
+    method: Method
+    formulation: Formulation
+    points: PointSet | None
+    all_points: PointSet | None
+    gal: GalerkinModel | None
+    info: dict[str, Any] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+    reduction: dict[str, Any] | None = None
+
+    @property
+    def block_count(self) -> int:
+        """Return the point (or Galerkin) blocks as the paper counts them, before reduction."""
+        if self.all_points is not None:
+            return self.all_points.count
+        return self.gal.terms if self.gal is not None else 0
+
+
+def sample_parameters(model: UncertainModel, samples: int, seed: int) -> FloatArray:
+    """Draw ``samples`` values of Δ with ``default_rng(seed)``, one parameter after the other."""
+    if samples < 1:
+        raise ValueError(f'samples must be >= 1, got {samples}')
+    rng = np.random.default_rng(seed)
+    return np.column_stack([p.density.sample(rng, samples) for p in model.parameters])
+
+
+@dataclass(frozen=True)
+class _Posed:
+    formulation: Formulation
+    points: PointSet | None
+    gal: GalerkinModel | None
+    info: dict[str, Any]
+    notes: list[str]
+
+
+def _pose_pc(model: UncertainModel, order: int, truncation: Truncation, samples: int,
+             seed: int, formulation: Formulation, theorem: int) -> _Posed:
+    gal = galerkin(model, generate_expansion(order, model.densities, truncation))
+    commuting = gal.joint_eigenvalues is not None
+    info: dict[str, Any] = {'basis_terms': gal.terms, 'galerkin_commutator': gal.commutator}
+    if formulation is Formulation.AUTO:
+        formulation = Formulation.SPLIT if commuting else Formulation.COUPLED
+        why = (f'the Galerkin matrices commute (|[T_i, T_j]| = {gal.commutator:.1e}): '
+               f'exact split into {gal.terms} node blocks' if commuting else
+               f'the Galerkin matrices do not commute (|[T_i, T_j]| = '
+               f'{gal.commutator:.2g}): coupled LMI')
+        info['choice'] = f'auto: {why}'
+    elif formulation is Formulation.SPLIT and not commuting:
+        raise ValueError(f"formulation 'split' is exact only when the Galerkin matrices "
+                         f'commute; here |[T_i, T_j]| = {gal.commutator:.2g}. Use auto or '
+                         'coupled')
+    if formulation is Formulation.DENSE and theorem != 3:
+        raise ValueError("formulation 'dense' is the paper's Theorem 3 LMI; use theorem 3")
+    notes = []
+    for p in model.parameters:
+        if not p.density.bounded and order > 0:
+            nodes = gauss_rule(p.density, order + 1)[0]
+            notes.append(
+                f'warning: {p.name} ~ {p.density.spec()} has unbounded support; at order '
+                f'{order} its Gauss nodes reach [{nodes.min():.3g}, {nodes.max():.3g}] and '
+                'spread further with every order, so the design grows more conservative '
+                'instead of converging; consider truncated_normal or beta')
+    points = None
+    if formulation is Formulation.SPLIT:
+        delta = gal.block_nodes()
+        points = PointSet(gal.joint_eigenvalues, delta,  # type: ignore[arg-type]
+                          'gauss_nodes' if delta is not None else 'eigenvalues')
+    return _Posed(formulation, points, gal, info, notes)
+
+
+def _split_only(formulation: Formulation) -> None:
+    if formulation not in (Formulation.AUTO, Formulation.SPLIT):
+        raise ValueError(f'formulation {formulation.value!r} applies to method pc only')
+
+
+def _pose_mc(model: UncertainModel, order: int, truncation: Truncation, samples: int,
+             seed: int, formulation: Formulation, theorem: int) -> _Posed:
+    _split_only(formulation)
+    delta = sample_parameters(model, samples, seed)
+    g = model.structure.coefficients(delta, model.names)
+    return _Posed(Formulation.SPLIT, PointSet(g, delta, 'samples'), None, {}, [])
+
+
+def _pose_worst_case(model: UncertainModel, order: int, truncation: Truncation, samples: int,
+                     seed: int, formulation: Formulation, theorem: int) -> _Posed:
+    _split_only(formulation)
+    for p in model.parameters:
+        if not p.density.bounded:
+            raise SynthesisError(
+                f'worst_case needs bounded support, but parameter {p.name!r} ~ '
+                f'{p.density.spec()} is unbounded; use truncated_normal or beta')
+    support = [p.density.support for p in model.parameters]
+    notes = []
+    if model.affine:
+        # Affine in Δ with one common (Y, W): the LMI at the box's vertices holds on
+        # the whole box (convexity).
+        delta = np.array(list(itertools.product(*support)), dtype=float)
+        kind, grid = 'vertices', False
+    else:
+        per = _GRID.get(model.d, _GRID_DEFAULT)
+        delta = np.array(list(itertools.product(*[np.linspace(lo, hi, per)
+                                                  for lo, hi in support])))
+        kind, grid = 'grid', True
+        notes.append('worst case on a grid of the support box: the dependence is not '
+                     'affine, so the design is checked on the grid, not proven for the box')
+    g = model.structure.coefficients(delta, model.names)
+    return _Posed(Formulation.SPLIT, PointSet(g, delta, kind), None, {'grid': grid}, notes)
+
+
+_POSERS: dict[Method, Callable[..., _Posed]] = {
+    Method.PC: _pose_pc, Method.MC: _pose_mc, Method.WORST_CASE: _pose_worst_case}
+
+
+def pose(model: UncertainModel, method: Method, *, order: int = 5,
+         truncation: Truncation = Truncation.TOTAL, samples: int = 200, seed: int = 0,
+         formulation: Formulation = Formulation.AUTO, theorem: int = 3,
+         reduce: bool = True) -> Problem:
+    """Choose the formulation, build the points or the Galerkin model, reduce the points.
+
+    Parameters
+    ----------
+    model
+        The uncertain model.
+    method, order, truncation, samples, seed, formulation, theorem
+        As for :func:`~pc_robust_ros.core.synthesis.synthesize`.
+    reduce
+        Keep only the hull vertices of the points (exact for block-wise LMIs).
+
+    Returns
+    -------
+    Problem
+
+    Raises
+    ------
+    ValueError
+        When the formulation does not apply, naming it.
+    SynthesisError
+        When the design cannot be posed (worst case on unbounded support).
+    """
+    posed = _POSERS[method](model, order, truncation, samples, seed, formulation, theorem)
+    points, reduction = posed.points, None
+    if reduce and points is not None:
+        points, reduction = reduce_points(points)
+    return Problem(method, posed.formulation, points, posed.points, posed.gal, posed.info,
+                   tuple(posed.notes), reduction)
+
+
+def blocks_info(sdp: SDP, problem: Problem, model: UncertainModel) -> dict[str, Any]:
+    """Describe the LMI: its point (or Galerkin) blocks, the shared blocks, the paper's size."""
+    first, rest = sdp.groups[0], sdp.groups[1:]
+    n, m = model.n, model.m
+    info: dict[str, Any] = {
+        'count': first.count,
+        'sizes': [first.size] * first.count,
+        'shared': {g.label: g.size for g in rest},
+        # The LMI as the paper writes it has (N + 1)(2n + m) rows for PC and S(2n + m) for MC.
+        'lmi_size': int(problem.block_count) * (2 * n + m),
+    }
+    if problem.reduction is not None:
+        info.update(problem.reduction)
+        info['reduced'] = True
+    elif problem.points is not None:
+        info.update({'points': problem.points.count, 'hull_vertices': None, 'reduced': False,
+                     'reduction': 'not requested'})
+    else:
+        info.update({'points': None, 'hull_vertices': None, 'reduced': False,
+                     'reduction': f'not applicable: the {problem.formulation} formulation has '
+                                  'no point blocks to reduce'})
+    info.update(problem.info)
+    return info

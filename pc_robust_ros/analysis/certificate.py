@@ -1,0 +1,139 @@
+"""The certificate of a design, checked on the plants of a run.
+
+Seed paper, Section 2: ``E[V] ≤ E[V0] e^(−αt)`` with ``V = xᵀPx`` and
+``λ_min(P)‖x‖² ≤ V ≤ λ_max(P)‖x‖²`` give ``E‖x‖² ≤ κ(P) E‖x0‖² e^(−αt)``. The
+certificate holds for the Δ of the report's certified region only (the convex hull
+of the nodes or samples, see ``docs/numerics.md``); the bound is guaranteed for the
+mean over the plants whose closed loop satisfies ``AᵀP + PA + αP ⪯ 0``, which this
+module checks plant by plant.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .metrics import plant_decay_rates
+from .run_data import RunData
+
+__all__ = ['check_certificate', 'CERTIFICATE_RTOL', 'BOUND_RTOL']
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+#: A plant satisfies the certificate when its decay rate under P is >= α (1 - this).
+CERTIFICATE_RTOL = 1e-6
+
+
+#: Relative slack of the bound check (rounding of the logged states).
+BOUND_RTOL = 1e-9
+
+
+def _in_region(region: Mapping[str, Any], deltas: FloatArray) -> BoolArray | None:
+    kind = region.get('kind')
+    if kind == 'support':
+        return np.ones(deltas.shape[0], dtype=bool)
+    if kind == 'nodes':
+        return np.zeros(deltas.shape[0], dtype=bool)
+    bounds = region.get('bounds')
+    if bounds is None:
+        return None  # a hull in coefficient space: decided by the decay check instead
+    b = np.array(bounds, dtype=float)
+    if b.shape != (deltas.shape[1], 2):
+        return None
+    tol = 1e-12 * np.maximum(np.abs(b).max(axis=1), 1.0)
+    return np.all((deltas >= b[:, 0] - tol) & (deltas <= b[:, 1] + tol), axis=1)
+
+
+def _region_text(region: Mapping[str, Any]) -> str:
+    text = str(region.get('description') or region.get('kind') or 'an unnamed set')
+    bounds = region.get('bounds')
+    if bounds:
+        text += ' ' + ' x '.join(f'[{lo:.4g}, {hi:.4g}]' for lo, hi in bounds)
+    return text
+
+
+def check_certificate(data: RunData, rep: Mapping[str, Any], t: FloatArray | None,
+                 ms: FloatArray | None, warnings: list[str]
+                 ) -> tuple[dict[str, Any] | None, FloatArray | None, BoolArray | None,
+                            BoolArray | None]:
+    """Return the certificate's figures, its bound on E‖x‖², and the plants it covers.
+
+    Seed paper, Section 2: ``E[V] ≤ E[V0] e^(−αt)`` with ``V = xᵀPx`` and
+    ``λ_min(P)‖x‖² ≤ V ≤ λ_max(P)‖x‖²`` give ``E‖x‖² ≤ κ(P) E‖x0‖² e^(−αt)``.
+    """
+    model, K, D, X0, X = data.model, data.K, data.deltas, data.x0, data.x
+    alpha = float(rep['alpha'])
+    region = rep.get('certified_region')
+    region = dict(region) if isinstance(region, Mapping) else {}
+    mass = rep.get('certified_mass')
+    cert: dict[str, Any] = {'alpha': alpha, 'certified_region': region or None,
+                            'certified_mass': float(mass) if isinstance(mass, (int, float))
+                            else None}
+    P = np.array(rep['P'], dtype=float)
+    square = P.ndim == 2 and P.shape[0] == P.shape[1] and np.all(np.isfinite(P))
+    w = np.linalg.eigvalsh(0.5 * (P + P.T)) if square else np.array([-1.0])
+    if w[0] <= 0 or (model is not None and P.shape != (model.n, model.n)):
+        warnings.append('the report\'s P is not a positive definite n x n matrix: no bound')
+        return None, None, None, None
+    kappa = float(w[-1] / w[0])
+    cert['kappa'] = kappa
+    cert['p_eig_min'], cert['p_eig_max'] = float(w[0]), float(w[-1])
+    bound = in_region = covered = None
+    with np.errstate(divide='ignore', invalid='ignore'):
+        if X is not None and X0 is not None and ms is not None and t is not None:
+            bound = kappa * ms[0] * np.exp(-alpha * t)
+            ratio = float(np.nanmax(ms / bound)) if ms[0] > 0 else 0.0
+            cert['bound_max_ratio_all'] = ratio
+            cert['bound_holds_all'] = bool(ratio <= 1 + BOUND_RTOL)
+        if D is not None:
+            in_region = _in_region(region, D)
+        if model is not None and K is not None and D is not None:
+            rates = plant_decay_rates(model, K, D, P)
+            covered = rates >= alpha * (1 - CERTIFICATE_RTOL)
+            cert['plant_decay_rate_min'] = float(rates.min())
+            cert['covered_fraction'] = float(covered.mean())
+            if in_region is None:
+                in_region = covered
+                cert['in_region_from'] = 'the decay inequality (the region has no bounds)'
+            elif (in_region & ~covered).any():
+                warnings.append(f'{int((in_region & ~covered).sum())} plants inside the '
+                                'certified region violate the decay inequality of P')
+        cert['in_region_fraction'] = (float(in_region.mean()) if in_region is not None
+                                      else None)
+        if covered is not None and covered.any() and X is not None and X0 is not None:
+            ms_c = np.einsum('tsi,tsi->t', X[:, covered], X[:, covered]) / covered.sum()
+            b_c = kappa * ms_c[0] * np.exp(-alpha * t)
+            r_c = float(np.nanmax(ms_c / b_c)) if ms_c[0] > 0 else 0.0
+            cert['bound_max_ratio_covered'] = r_c
+            cert['bound_holds_covered'] = bool(r_c <= 1 + BOUND_RTOL)
+            if not cert['bound_holds_covered']:
+                warnings.append(f'the certified bound fails on the plants it covers (max '
+                                f'E‖x‖²/bound = {r_c:.3g}): the certificate is wrong')
+    cert['statement'] = _certificate_statement(cert, region, data.samples)
+    return cert, bound, in_region, covered
+
+
+def _certificate_statement(cert: Mapping[str, Any], region: Mapping[str, Any],
+                           S: int | None) -> str:
+    parts = [f'The certificate (P, α = {cert["alpha"]:.4g}, κ(P) = {cert["kappa"]:.3g}) '
+             f'covers the Δ in {_region_text(region)}']
+    if cert.get('certified_mass') is not None:
+        parts[0] += f', of probability {cert["certified_mass"]:.4g}'
+    if cert.get('in_region_fraction') is not None:
+        parts.append(f'{100 * cert["in_region_fraction"]:.1f}% of the {S} plants of this run '
+                     f'lie in it')
+    if cert.get('covered_fraction') is not None:
+        parts.append(f'{100 * cert["covered_fraction"]:.1f}% satisfy AᵀP + PA + αP ⪯ 0')
+    if cert.get('bound_holds_covered') is not None:
+        parts.append('the bound holds for the mean over those plants' if
+                     cert['bound_holds_covered'] else 'the bound FAILS on those plants')
+    if cert.get('bound_holds_all') is not None:
+        parts.append(('over all plants it holds' if cert['bound_holds_all'] else
+                      'over all plants it does not hold') +
+                     f' (max E‖x‖²/bound = {cert["bound_max_ratio_all"]:.3g})')
+    return '; '.join(parts) + '.'

@@ -1,0 +1,153 @@
+"""What a run's trajectories show: quantiles, decay rates, costs, diverged plants."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pc_robust_ros.core.model import UncertainModel
+from pc_robust_ros.core.verify import lyapunov_solutions
+
+__all__ = ['quantile', 'stats', 'fit_decay_rate', 'plant_decay_rates', 'lyapunov_costs',
+           'diverged_plants', 'DEFAULT_TAIL']
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+#: Fraction of the horizon (its end) on which the decay rate of E‖x‖² is fitted.
+DEFAULT_TAIL = 0.5
+
+
+_QUANTILES = (0.5, 0.95, 0.99)
+
+
+def quantile(values: Any, q: float) -> float:
+    """Return the ``q``-quantile with linear interpolation (numpy's default), inf-safe.
+
+    Infinite values (diverged plants) sort last; a quantile that interpolates
+    towards one is infinite, where numpy would return NaN.
+    """
+    v = np.sort(np.asarray(values, dtype=float).ravel())
+    if not v.size:
+        return math.nan
+    h = (v.size - 1) * q
+    lo = int(math.floor(h))
+    hi = min(lo + 1, v.size - 1)
+    frac = h - lo
+    if frac == 0.0 or v[lo] == v[hi]:
+        return float(v[lo])
+    if not math.isfinite(v[hi]):
+        return math.inf
+    return float(v[lo] + frac * (v[hi] - v[lo]))
+
+
+def stats(values: FloatArray) -> dict[str, Any]:
+    """Return mean, std, quantiles and the worst value of per-plant values (inf-safe)."""
+    finite = np.isfinite(values)
+    out: dict[str, Any] = {
+        'mean': float(values.mean()) if finite.all() else math.inf,
+        'std': float(values.std(ddof=1)) if finite.all() and values.size > 1 else None,
+        'mean_finite': float(values[finite].mean()) if finite.any() else None,
+    }
+    for q in _QUANTILES:
+        out[f'p{round(100 * q)}'] = quantile(values, q)
+    i = int(np.argmax(np.where(finite, values, np.inf)))
+    out['worst'] = float(values[i])
+    out['worst_plant'] = i
+    out['infinite_count'] = int((~finite).sum())
+    return out
+
+
+def fit_decay_rate(t: Any, mean_square: Any, tail: float = DEFAULT_TAIL) -> dict[str, Any]:
+    """Fit ``log E‖x‖² ≈ c − r t`` by least squares over the last ``tail`` of the horizon.
+
+    Parameters
+    ----------
+    t, mean_square
+        Times ``(T,)`` and ``E‖x‖²`` at them.
+    tail
+        Fraction of the horizon ``[t_0, t_end]`` fitted: ``t >= t_end − tail (t_end − t_0)``.
+
+    Returns
+    -------
+    dict
+        ``rate`` (r, 1/s; > 0 is decay), ``intercept`` (c), ``t_start``, ``t_end``,
+        ``points`` and ``rms_residual`` (in log units); ``rate`` is None when fewer than
+        three positive values fall in the window.
+    """
+    if not 0 < tail <= 1:
+        raise ValueError(f'tail must be in (0, 1], got {tail!r}')
+    tt = np.asarray(t, dtype=float)
+    ms = np.asarray(mean_square, dtype=float)
+    out: dict[str, Any] = {'rate': None, 'intercept': None, 't_start': None, 't_end': None,
+                           'points': 0, 'rms_residual': None, 'tail': tail}
+    if tt.size < 2:
+        return out
+    t_start = tt[-1] - tail * (tt[-1] - tt[0])
+    sel = (tt >= t_start - 1e-12 * max(abs(tt[-1]), 1.0)) & np.isfinite(ms) & (ms > 0)
+    out.update({'t_start': float(t_start), 't_end': float(tt[-1]), 'points': int(sel.sum())})
+    if sel.sum() < 3:
+        return out
+    A = np.column_stack([np.ones(int(sel.sum())), tt[sel]])
+    coef, *_ = np.linalg.lstsq(A, np.log(ms[sel]), rcond=None)
+    resid = np.log(ms[sel]) - A @ coef
+    out.update({'rate': float(-coef[1]), 'intercept': float(coef[0]),
+                'rms_residual': float(np.sqrt(np.mean(resid ** 2)))})
+    return out
+
+
+def plant_decay_rates(model: UncertainModel, K: Any, deltas: Any, P: Any) -> FloatArray:
+    """Return, per plant, the largest α with ``AᵀP + PA + αP ⪯ 0`` (``A = A(Δ_s) + B(Δ_s)K``).
+
+    ``V = xᵀPx`` decays at least at this rate along plant ``s``; the certificate of a
+    design covers the plants where it is at least the certified α.
+    """
+    Acl = model.closed_loop(K, deltas)
+    Pm = np.asarray(P, dtype=float)
+    w, V = np.linalg.eigh(0.5 * (Pm + Pm.T))
+    Ph = (V / np.sqrt(w)) @ V.T
+    L = Acl.transpose(0, 2, 1) @ Pm + Pm @ Acl
+    M = Ph @ L @ Ph
+    return -np.linalg.eigvalsh(0.5 * (M + M.transpose(0, 2, 1))).max(axis=1)
+
+
+def lyapunov_costs(model: UncertainModel, K: Any, deltas: Any, x0: Any) -> FloatArray:
+    """Return each plant's infinite-horizon cost ``x0ᵀ P_Δ x0`` (inf when unstable).
+
+    ``P_Δ`` solves ``AᵀP + PA + Q + KᵀRK = 0`` for ``A = A(Δ_s) + B(Δ_s) K``: the
+    limit of the horizon cost ``∫₀ᵀ xᵀQx + uᵀRu dt`` as ``T → ∞``.
+    """
+    Kc = np.asarray(K, dtype=float)
+    P, stable = lyapunov_solutions(model.closed_loop(Kc, deltas), model.Q + Kc.T @ model.R @ Kc)
+    X0 = np.asarray(x0, dtype=float)
+    out = np.full(X0.shape[0], math.inf)
+    out[stable] = np.einsum('si,sij,sj->s', X0[stable], P[stable], X0[stable])
+    return out
+
+
+def diverged_plants(X: FloatArray, x0: FloatArray | None, factor: float
+                    ) -> tuple[BoolArray, NDArray[np.int64]]:
+    """Return which plants diverged and at which step (-1: never), from the logged states.
+
+    The simulator keeps the first state past ``factor * max(‖x0‖, 1e-12)`` (or, when
+    that state is not finite, the last one) and freezes it from then on. A state past
+    the threshold marks the step; so does a repeated non-zero state (the non-finite
+    case, and the case where the run used another threshold than ``factor``, which
+    the run does not record: the step may then be one late).
+    """
+    sq = np.einsum('tsi,tsi->ts', X, X)
+    if x0 is not None:
+        past = ~(sq <= (factor * np.maximum(np.linalg.norm(x0, axis=1), 1e-12)) ** 2)
+    else:
+        past = ~np.isfinite(sq)
+    frozen = np.zeros_like(past)
+    frozen[1:] = np.all(X[1:] == X[:-1], axis=2) & (sq[1:] > 0)
+    flag = past | frozen
+    hit = flag.any(axis=0)
+    # Row 0 is t = 0 when x0 is known, else step 1.
+    first = np.where(hit, np.argmax(flag, axis=0) + (0 if x0 is not None else 1), -1)
+    return hit, first.astype(np.int64)

@@ -1,0 +1,419 @@
+"""Reading one simulator run back: its gain, report, model, draws and trajectories.
+
+A run of the simulator node holds, for one gain, the trajectories of S sample
+plants (``<node>/states``, ``<node>/inputs``, one message per step k = 1..N), the
+plants' parameter draws Δ_s (``<node>/samples``), their initial states
+(``<node>/initial_state``), the gain received and, when the design node latched
+one, its synthesis report (the layout: :mod:`pc_robust_ros.runs.simulation`).
+:func:`read_run` reads and checks all of it; what is missing or inconsistent
+becomes a warning, and a run cut off by a crash is read up to its damage.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pc_robust_ros.core.model import UncertainModel
+from pc_robust_ros.params import ConfigError, model_from_parameters
+from pc_robust_ros.runs import RunLogError, RunReader
+from pc_robust_ros.runs.schema import (
+    FLOAT64,
+    FLOAT64_MULTIARRAY,
+    GAIN_LABELS,
+    INPUT_LABELS,
+    METADATA_FILE,
+    SAMPLE_LABELS,
+    STATE_LABELS,
+    STRING,
+)
+from pc_robust_ros.runs.simulation import report_topic
+
+__all__ = ['CompareError', 'RunData', 'read_run']
+
+FloatArray = NDArray[np.float64]
+
+
+class CompareError(ValueError):
+    """A path that does not hold a simulator run (missing, not MCAP, no run topics)."""
+
+
+@dataclass(frozen=True)
+class RunData:
+    """What one simulator run holds, read and checked; fields are None when it lacks them.
+
+    Attributes
+    ----------
+    path
+        The run directory or ``.mcap`` file given.
+    mcap_path
+        The MCAP file read (None when the run could not be read at all).
+    node
+        The simulator's fully qualified name, e.g. ``/f16_sim`` (from its topics).
+    info
+        The run's ``run_info`` JSON (or the ``run`` metadata record when it is lost).
+    report
+        The synthesis report logged with the gain, when there is one.
+    model
+        The model rebuilt from the ``model`` metadata record.
+    model_hash
+        The model's hash (recorded, or of the rebuilt model).
+    K
+        The gain, ``m x n``.
+    deltas
+        The plants' parameter draws, ``(S, d)``.
+    x0
+        The plants' initial states, ``(S, n)``.
+    dt
+        The step, in seconds.
+    steps
+        The steps the run was to take (``run_info['steps']``).
+    t
+        Times of the rows of ``x``: ``k dt`` from ``t = 0`` (``x0``) on.
+    x, u
+        States ``(T, S, n)`` and inputs ``(T, S, m)`` at ``t``.
+    logged_mean_square
+        The simulator's ``mean_square`` topic at ``t[1:]`` (its own length).
+    truncated
+        Whether the file is cut off or corrupt (then it was read up to the damage).
+    warnings
+        What reading noticed.
+    """
+
+    path: Path
+    mcap_path: Path | None
+    node: str | None
+    info: dict[str, Any]
+    report: dict[str, Any] | None
+    model: UncertainModel | None
+    model_hash: str | None
+    K: FloatArray | None
+    deltas: FloatArray | None
+    x0: FloatArray | None
+    dt: float | None
+    steps: int | None
+    t: FloatArray | None
+    x: FloatArray | None
+    u: FloatArray | None
+    logged_mean_square: FloatArray | None
+    truncated: bool
+    warnings: tuple[str, ...]
+
+    @property
+    def samples(self) -> int | None:
+        """Return the number of sample plants S, when known."""
+        for arr in (self.deltas, self.x0):
+            if arr is not None:
+                return int(arr.shape[0])
+        if self.x is not None:
+            return int(self.x.shape[1])
+        s = self.info.get('samples')
+        return int(s) if isinstance(s, int) else None
+
+    @property
+    def steps_read(self) -> int:
+        """Return the number of steps whose states were read (k = 1..steps_read)."""
+        if self.t is None or self.dt is None or not len(self.t):
+            return 0
+        return int(round(self.t[-1] / self.dt))
+
+
+def _reader_or_salvage(path: Path) -> tuple[Any, list[str], Any]:
+    """Open a run; a corrupt file is read up to its first bad record.
+
+    Returns the reader (or None), warnings, and a temporary directory to clean up.
+    """
+    try:
+        return RunReader(path), [], None
+    except RunLogError as exc:
+        reason = exc.reason
+        if not reason.startswith('corrupt MCAP file') or 'bad magic' in reason:
+            raise CompareError(f'not a run: {exc}') from None
+        where = re.search(r'\(record at byte (\d+)\)', reason)
+        warning = f'{Path(exc.path).name} is corrupt ({reason.split(": ", 1)[-1]})'
+        if where is None:
+            return None, [warning + '; nothing could be read'], None
+        pos = int(where.group(1))
+        tmp = tempfile.TemporaryDirectory(prefix='pc_robust_compare_')
+        cut = Path(tmp.name) / Path(exc.path).name
+        with open(exc.path, 'rb') as src:
+            cut.write_bytes(src.read(pos))
+        try:
+            reader = RunReader(cut)
+        except RunLogError as exc2:
+            tmp.cleanup()
+            return None, [warning + f'; nothing could be read ({exc2.reason})'], None
+        reader.truncated = True
+        return reader, [warning + f'; read the {pos} bytes before the damage'], tmp
+
+
+def _json_or_text(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def _model_from_metadata(record: Mapping[str, str], warnings: list[str]
+                         ) -> tuple[UncertainModel | None, str | None]:
+    """Rebuild the model of a run from its ``model`` metadata record (JSON values)."""
+    recorded = record.get('hash') or None
+    params: dict[str, Any] = {}
+    for k, v in record.items():
+        if k.startswith('model.'):
+            # model_metadata() writes strings as they are and everything else as JSON.
+            params[k] = v if k == 'model.description' else _json_or_text(v)
+    if not params:
+        warnings.append('the run has no model record: stability, cost and the certificate '
+                        'check need the model')
+        return None, recorded
+    try:
+        model = model_from_parameters(params)
+    except (ConfigError, ValueError) as exc:
+        warnings.append(f'the model record does not build a model ({exc})')
+        return None, recorded
+    if recorded is not None and model.hash != recorded:
+        warnings.append(f'the model record says hash {recorded}, its parameters hash to '
+                        f'{model.hash}')
+    return model, recorded or model.hash
+
+
+def _find_node(topics: Mapping[str, Any]) -> str | None:
+    """Return the simulator's name: the prefix of its ``run_info`` (or ``states``) topic."""
+    for suffix, kind in (('/run_info', STRING), ('/states', FLOAT64_MULTIARRAY)):
+        found = sorted(name[:-len(suffix)] for name, t in topics.items()
+                       if name.endswith(suffix) and t.type == kind and len(name) > len(suffix))
+        for node in found:
+            if f'{node}/states' in topics or suffix == '/states':
+                return node
+        if found:
+            return found[0]
+    return None
+
+
+def _series(reader: Any, topic: str, labels: Sequence[str] | None, warnings: list[str]
+            ) -> Any:
+    if topic not in reader.topics:
+        return None
+    try:
+        s = reader.series(topic, labels=labels)
+    except (RunLogError, ValueError) as exc:
+        warnings.append(f'topic {topic} is unreadable ({exc})')
+        return None
+    return s if len(s.log_time_ns) else None
+
+
+def _matrix(values: Any, name: str, warnings: list[str]) -> FloatArray | None:
+    try:
+        arr = np.array(values, dtype=float)
+    except (TypeError, ValueError):
+        warnings.append(f'{name} is not a numeric matrix')
+        return None
+    if arr.ndim != 2 or not np.all(np.isfinite(arr)):
+        warnings.append(f'{name} must be a finite 2-d matrix, got shape {arr.shape}')
+        return None
+    return arr
+
+
+def read_run(path: str | os.PathLike[str]) -> RunData:
+    """Read one simulator run (a run directory or its ``.mcap`` file).
+
+    A cut-off file is read up to its last complete chunk, a corrupt one up to its
+    first bad record; what is missing or inconsistent becomes a warning.
+
+    Parameters
+    ----------
+    path
+        The run directory or ``.mcap`` file.
+
+    Returns
+    -------
+    RunData
+
+    Raises
+    ------
+    CompareError
+        If the path does not exist, holds no MCAP file, is not MCAP, or holds no
+        simulator topics and no run record.
+    """
+    p = Path(path)
+    reader, warnings, tmp = _reader_or_salvage(p)
+    try:
+        if reader is None:
+            return RunData(p, None, None, {}, None, None, None, None, None, None, None, None,
+                           None, None, None, None, True, tuple(warnings))
+        with reader:
+            return _extract(p, reader, warnings)
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+
+
+def _extract(p: Path, reader: Any, warnings: list[str]) -> RunData:
+    for w in reader.warnings:
+        if w.startswith(f'{METADATA_FILE} lists '):
+            # The rosbag2 summary is written at the end of a run: a cut-off file holds less.
+            w = (f'{METADATA_FILE} lists other topics or message counts than the file holds'
+                 + (' (it was written before the file was cut)' if reader.truncated else ''))
+        warnings.append(w)
+    cut = False
+    node = _find_node(reader.topics)
+    run_record = reader.metadata.get('run', {})
+    if node is None and not run_record:
+        raise CompareError(f'not a run: {p} holds no simulator topics (<node>/run_info, '
+                           f'<node>/states) and no run record')
+
+    info: dict[str, Any] = {}
+    s = _series(reader, f'{node}/run_info', None, warnings) if node else None
+    if s is not None:
+        parsed = _json_or_text(s.values[-1])
+        if isinstance(parsed, dict):
+            info = parsed
+        else:
+            warnings.append(f'{node}/run_info is not a JSON object')
+    if not info and run_record:
+        info = {k: _json_or_text(v) for k, v in run_record.items()}
+        warnings.append('run_info is missing; using the run metadata record')
+    if node is None:
+        warnings.append('no simulator topics in the file: the run holds no trajectories')
+
+    model, model_hash = _model_from_metadata(reader.metadata.get('model', {}), warnings)
+    if info.get('model_hash') and model_hash and info['model_hash'] != model_hash:
+        warnings.append(f'run_info names model {info["model_hash"]}, the model record '
+                        f'{model_hash}')
+    model_hash = model_hash or info.get('model_hash')
+
+    # The gain and the report: on the topics run_info names.
+    K = None
+    gain_topic = info.get('gain_topic')
+    if isinstance(gain_topic, str):
+        g = _series(reader, gain_topic, GAIN_LABELS, warnings)
+        if g is not None:
+            K = np.array(g.values[-1], dtype=float)
+    if K is None and info.get('gain') is not None:
+        K = _matrix(info['gain'], 'run_info gain', warnings)
+    report = None
+    rtopic = info.get('report_topic') or (
+        report_topic(gain_topic) if isinstance(gain_topic, str) else None)
+    if isinstance(rtopic, str):
+        r = _series(reader, rtopic, None, warnings)
+        if r is not None:
+            parsed = _json_or_text(r.values[-1])
+            if isinstance(parsed, dict):
+                report = parsed
+            else:
+                warnings.append(f'{rtopic} is not a JSON object')
+    if info.get('has_report') and report is None:
+        warnings.append('run_info says a synthesis report was logged, but it is not in the '
+                        'file')
+    if K is None and report is not None and report.get('K') is not None:
+        K = _matrix(report['K'], 'report K', warnings)
+        warnings.append('the gain is taken from the report (no gain message)')
+    if K is None:
+        warnings.append('the run holds no gain: stability and cost cannot be recomputed')
+    elif report is not None and report.get('K') is not None:
+        rk = np.array(report['K'], dtype=float)
+        if rk.shape != K.shape or not np.allclose(rk, K, rtol=1e-12, atol=0.0):
+            warnings.append('the report\'s K differs from the gain simulated: its '
+                            'certificate is not the simulated design\'s')
+    if model is not None and K is not None and K.shape != (model.m, model.n):
+        warnings.append(f'the gain is {K.shape[0]}x{K.shape[1]}, the model needs '
+                        f'{model.m}x{model.n}')
+        K = None
+
+    deltas = x0 = None
+    if node is not None:
+        d = _series(reader, f'{node}/samples', SAMPLE_LABELS, warnings)
+        deltas = np.array(d.values[-1]) if d is not None else None
+        x = _series(reader, f'{node}/initial_state', STATE_LABELS, warnings)
+        x0 = np.array(x.values[-1]) if x is not None else None
+        for what, arr in (('samples (the Δ draws)', deltas), ('initial_state', x0)):
+            if arr is None:
+                warnings.append(f'{node}/{what.split()[0]} is missing: '
+                                + ('stability and the certificate check need the Δ draws'
+                                   if arr is deltas else 'trajectories start at k = 1'))
+    if model is not None and deltas is not None and deltas.shape[1] != model.d:
+        warnings.append(f'the samples have {deltas.shape[1]} parameters, the model {model.d}')
+        deltas = None
+    if deltas is not None and x0 is not None and deltas.shape[0] != x0.shape[0]:
+        warnings.append(f'{deltas.shape[0]} Δ draws but {x0.shape[0]} initial states')
+        x0 = None
+
+    dt = info.get('dt')
+    dt = float(dt) if isinstance(dt, (int, float)) and dt > 0 else None
+    steps = info.get('steps') if isinstance(info.get('steps'), int) else None
+    t = X = U = ms_logged = None
+    if node is not None:
+        states = _series(reader, f'{node}/states', STATE_LABELS, warnings)
+        ut = _series(reader, f'{node}/inputs', INPUT_LABELS, warnings)
+        mt = _series(reader, f'{node}/mean_square', None, warnings)
+        if mt is not None and reader.topics[f'{node}/mean_square'].type == FLOAT64:
+            ms_logged = np.asarray(mt.values, dtype=float)
+        if states is None:
+            warnings.append(f'{node}/states holds no messages: no trajectories')
+        elif dt is None:
+            warnings.append('the run does not record dt: no time axis, no trajectories')
+        else:
+            X, U, x0 = _trajectories(states.values, None if ut is None else ut.values, x0, K,
+                                     model, node, bool(reader.truncated), warnings)
+            k = X.shape[0] - (1 if x0 is not None else 0)
+            t = (np.arange(k + 1) if x0 is not None else np.arange(1, k + 1)) * dt
+            if steps is not None and k < steps:
+                cut = True
+                warnings.append(f'the run is cut off: {k} of {steps} steps read '
+                                f'(t <= {k * dt:g} of {steps * dt:g} s)')
+    # The file read may be a salvaged copy in a temporary directory: name the original.
+    mcap_path = p if p.is_file() else p / reader.path.name
+    return RunData(p, mcap_path, node, info, report, model, model_hash, K, deltas, x0, dt,
+                   steps, t, X, U, ms_logged, bool(reader.truncated or cut),
+                   tuple(dict.fromkeys(warnings)))
+
+
+def _trajectories(states: FloatArray, inputs: FloatArray | None, x0: FloatArray | None,
+                  K: FloatArray | None, model: UncertainModel | None, node: str,
+                  truncated: bool, warnings: list[str]
+                  ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+    """Return states and inputs from t = 0 (x0) when known, on their common steps.
+
+    Also returns ``x0``, or None when it does not fit the states.
+    """
+    X = np.asarray(states, dtype=float)
+    if model is not None and X.shape[2] != model.n:
+        warnings.append(f'{node}/states has {X.shape[2]} states per plant, the model {model.n}')
+    if x0 is not None and x0.shape != X.shape[1:]:
+        warnings.append(f'initial_state is {x0.shape}, the states are {X.shape[1:]}: '
+                        'trajectories start at k = 1')
+        x0 = None
+    U = None if inputs is None else np.asarray(inputs, dtype=float)
+    if U is not None and (U.ndim != 3 or U.shape[1] != X.shape[1]):
+        warnings.append(f'{node}/inputs has shape {U.shape[1:]}, not one row per plant')
+        U = None
+    if U is None:
+        if K is None:
+            U = np.zeros((*X.shape[:2], 0))
+            warnings.append(f'{node}/inputs is missing and there is no gain: the cost '
+                            'leaves out uᵀRu')
+        else:
+            U = X @ K.T
+            warnings.append(f'{node}/inputs is missing: u = K x is recomputed')
+    if U.shape[0] != X.shape[0]:
+        k = min(U.shape[0], X.shape[0])
+        if not truncated:  # a cut-off file ends anywhere in a step: expected there
+            warnings.append(f'{node}/states has {X.shape[0]} steps, {node}/inputs '
+                            f'{U.shape[0]}: using the first {k}')
+        X, U = X[:k], U[:k]
+    if x0 is not None:
+        u0 = x0 @ K.T if K is not None and K.shape[1] == x0.shape[1] else \
+            np.zeros((x0.shape[0], U.shape[2]))
+        X = np.concatenate([x0[None], X])
+        U = np.concatenate([u0[None], U])
+    return X, U, x0

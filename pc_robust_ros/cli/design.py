@@ -1,0 +1,212 @@
+"""``pc-robust synthesize`` and ``pc-robust analyze``: design a gain, or certify one."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pc_robust_ros.core import SynthesisError, SynthesisResult, analyze, synthesize
+from pc_robust_ros.core.chain import SOLVER_CHOICES
+from pc_robust_ros.params import (
+    SYNTHESIS_SETTINGS,
+    design_arguments,
+    model_from_parameters,
+    read_parameters,
+    resolve_settings,
+)
+
+from .common import UsageError, json_arg, params_arg, params_file, print_json
+
+__all__ = ['add_synthesize_arguments', 'add_analyze_arguments', 'run_synthesize',
+           'run_analyze', 'print_result', 'read_gain']
+
+
+#: CLI flags of ``synthesize`` and the settings they override.
+_SYNTH_FLAGS = {
+    'method': 'method', 'order': 'order', 'truncation': 'truncation', 'samples': 'samples',
+    'seed': 'seed', 'objective': 'objective', 'theorem': 'theorem',
+    'decay_rate': 'decay_rate', 'maximize_decay': 'maximize_decay',
+    'cost_bound': 'cost_bound', 'formulation': 'formulation', 'reduce': 'reduce',
+    'scenario_beta': 'scenario_beta',
+}
+
+
+def _design_args(p: argparse.ArgumentParser, theorem: bool = True) -> None:
+    tab = {s.name: s for s in SYNTHESIS_SETTINGS}
+    p.add_argument('--method', choices=tab['method'].choices, help=tab['method'].description)
+    p.add_argument('--order', type=int, help=tab['order'].description)
+    p.add_argument('--truncation', choices=tab['truncation'].choices,
+                   help=tab['truncation'].description)
+    p.add_argument('--samples', type=int, help=tab['samples'].description)
+    p.add_argument('--seed', type=int, help=tab['seed'].description)
+    p.add_argument('--formulation', choices=tab['formulation'].choices,
+                   help=tab['formulation'].description)
+    p.add_argument('--no-reduce', dest='reduce', action='store_const', const=False,
+                   default=None, help='impose the LMI at every node or sample (no hull reduction)')
+    p.add_argument('--solver', choices=SOLVER_CHOICES, default='auto',
+                   help='conic solver: auto (Clarabel, then cvxopt), clarabel or cvxopt')
+    p.add_argument('--scenario-beta', type=float, help=tab['scenario_beta'].description)
+    if theorem:
+        p.add_argument('--objective', choices=tab['objective'].choices,
+                       help=tab['objective'].description)
+        p.add_argument('--theorem', type=int, choices=(2, 3), help=tab['theorem'].description)
+        p.add_argument('--decay-rate', type=float, help=tab['decay_rate'].description)
+        p.add_argument('--maximize-decay', action='store_const', const=True, default=None,
+                       help=tab['maximize_decay'].description)
+        p.add_argument('--cost-bound', type=float, help=tab['cost_bound'].description)
+
+
+def _settings(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Path]:
+    """Return the model, the resolved synthesis settings and the parameter file."""
+    path = params_file(args)
+    params = read_parameters(path, args.node)
+    model = model_from_parameters(params)
+    over = {k: getattr(args, a) for a, k in _SYNTH_FLAGS.items() if getattr(args, a, None)
+            is not None}
+    settings = resolve_settings(SYNTHESIS_SETTINGS, params, over)
+    return model, settings, path
+
+
+def _fmt_matrix(M: Any, indent: str) -> str:
+    rows = np.atleast_2d(np.asarray(M, dtype=float))
+    return ('\n' + indent).join('[' + ', '.join(f'{v: .6g}' for v in r) + ']' for r in rows)
+
+
+def print_result(r: SynthesisResult, model: Any, what: str) -> None:
+    """Print a result as a short table."""
+    b = r.blocks
+    v = r.verification
+    print(what)
+    print(f'  status        {r.status} ({r.solver})')
+    if r.reason:
+        print(f'  notes         {r.reason}')
+    if r.K is not None and r.trace_y is not None:
+        print(f'  tr Y          {r.trace_y:.6f}')
+    if r.p_norm is not None:
+        print(f'  ||P||         {r.p_norm:.6g}')
+    if r.alpha is not None:
+        print(f'  alpha         {r.alpha:.6g}  (decay rate of E[x^T P x] that P certifies)')
+    if r.K is not None:
+        print(f'  K             {_fmt_matrix(r.K, " " * 16)}')
+    pts = b.get('points')
+    kept = b.get('hull_vertices')
+    sizes = sorted(set(b.get('sizes', [])))
+    shared = ', '.join(f'{k} {v}' for k, v in b.get('shared', {}).items())
+    line = (f'{b.get("count")} x size {"/".join(map(str, sizes))}'
+            + (f' + shared: {shared}' if shared else ''))
+    if pts is not None and kept is not None:
+        line += f'; {pts} points -> {kept} hull vertices ({b.get("reduction")})'
+    elif pts is not None:
+        line += f'; {pts} points, no reduction'
+    print(f'  blocks        {line}')
+    print(f'  formulation   {r.formulation}' + (f' ({b["choice"]})' if 'choice' in b else ''))
+    if r.certified_region:
+        cr = r.certified_region
+        bounds = cr.get('bounds')
+        where = (' x '.join(f'[{lo:.6g}, {hi:.6g}]' for lo, hi in bounds) + ': ') if bounds \
+            else ''
+        mass = '' if r.certified_mass is None else f', probability {r.certified_mass:.6g}'
+        print(f'  certified     {where}{cr.get("description")}{mass} '
+              f'({cr.get("mass_method")})')
+    if r.scenario_epsilon is not None:
+        beta = v.get('scenario_beta')
+        conf = f'1 - {beta:g}' if beta is not None else '1 - beta'
+        print(f'  scenario      P(a new plant violates the LMI) <= {r.scenario_epsilon:.4g} '
+              f'with confidence {conf} (Calafiore-Campi, {v.get("scenario_decision_variables")}'
+              ' decision variables)')
+    if r.worst_case_gap is not None:
+        print(f'  worst case    {100 * r.worst_case_gap:.4g}% less conservative than the '
+              'worst-case (vertex) design')
+    if 'max_real_eig' in v:
+        stable = 'robustly stable' if v['robustly_stable'] else 'NOT stable everywhere'
+        print(f'  verification  max Re eig(A+BK) = {v["max_real_eig"]:.6g} on the '
+              f'{v["verification_set"]}: {stable}')
+        print(f'                E[tr P_Δ(K)] = {v["expected_cost"]:.6g} '
+              f'({v["expected_cost_method"]})')
+    if 'lmi_residual' in v:
+        print(f'                LMI residual (largest eigenvalue) {v["lmi_residual"]:.3g}')
+    print(f'  solve         {r.solve_time_s * 1e3:.1f} ms, {r.n_variables} variables')
+
+
+def run_synthesize(args: argparse.Namespace) -> int:
+    """Design an EMS-stabilising gain (Theorem 3 by default) and verify it."""
+    model, settings, path = _settings(args)
+    try:
+        r = synthesize(model, settings['method'], solver=args.solver, **design_arguments(settings))
+    except SynthesisError as exc:
+        raise UsageError(str(exc)) from None
+    if args.json:
+        print_json(r.to_dict())
+    else:
+        head = (f'{path.name} (model {model.hash}): method {settings["method"]}, theorem '
+                f'{settings["theorem"]}, objective {settings["objective"]}')
+        print_result(r, model, head)
+    return 0 if r.ok else 1
+
+
+def read_gain(path: Path, m: int, n: int) -> np.ndarray:
+    """Read K from a synthesize JSON (key "K"), a JSON matrix or a text matrix."""
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise UsageError(f'cannot read gain file {path}: {exc.strerror}') from None
+    try:
+        data = json.loads(text)
+        K = data['K'] if isinstance(data, dict) else data
+        if K is None:
+            raise UsageError(f'{path}: the result holds no gain (status {data.get("status")})')
+    except json.JSONDecodeError:
+        try:
+            K = [[float(x) for x in line.replace(',', ' ').split()]
+                 for line in text.splitlines() if line.strip() and not line.startswith('#')]
+        except ValueError:
+            raise UsageError(f'{path}: not JSON and not a matrix of numbers') from None
+    try:
+        arr = np.array(K, dtype=float)
+    except (TypeError, ValueError):
+        raise UsageError(f'{path}: K is not a numeric matrix') from None
+    if arr.ndim != 2 or arr.shape != (m, n):
+        got = 'x'.join(map(str, arr.shape))
+        raise UsageError(f'K must be {m}x{n} (inputs x states), got {got}')
+    if not np.all(np.isfinite(arr)):
+        raise UsageError('K has entries that are not finite')
+    return arr
+
+
+def run_analyze(args: argparse.Namespace) -> int:
+    """Certify EMS stability of a given gain with the largest decay rate (Theorem 1)."""
+    model, settings, path = _settings(args)
+    K = read_gain(args.gain, model.m, model.n)
+    r = analyze(model, K, settings['method'], order=settings['order'],
+                truncation=settings['truncation'], samples=settings['samples'],
+                seed=settings['seed'], formulation=settings['formulation'],
+                reduce=settings['reduce'], solver=args.solver,
+                scenario_beta=settings['scenario_beta'])
+    if args.json:
+        print_json(r.to_dict())
+    else:
+        print_result(r, model, f'{path.name} (model {model.hash}): Theorem 1 analysis, '
+                                f'method {settings["method"]}')
+    return 0 if r.ok else 1
+
+
+
+
+def add_synthesize_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the options of ``pc-robust synthesize``."""
+    params_arg(p)
+    _design_args(p)
+    json_arg(p)
+
+
+def add_analyze_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the options of ``pc-robust analyze``."""
+    params_arg(p)
+    p.add_argument('--gain', metavar='FILE', type=Path, required=True,
+                   help='a synthesize --json output, or K as a JSON or text matrix (m x n)')
+    _design_args(p, theorem=False)
+    json_arg(p)

@@ -1,0 +1,68 @@
+"""``pc-robust replay``: republish a logged run into ROS 2, for machines without rosbag2.
+
+Messages go out on their original topic names, as the recorded CDR bytes, with
+their original relative timing scaled by ``--rate``, and with the QoS they were
+recorded with: latched topics (transient_local) stay latched. On a full ROS
+install ``ros2 bag play RUN`` plays the same directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from pc_robust_ros.runs import RunReader
+
+__all__ = ['add_arguments', 'run']
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the options of ``pc-robust replay``."""
+    p.add_argument('run', metavar='RUN', type=Path, help='a run directory or its .mcap file')
+    p.add_argument('--rate', type=float, default=1.0,
+                   help='speed factor on the recorded timing (default 1; 0: as fast as '
+                        'possible)')
+    p.add_argument('--topics', nargs='+', metavar='TOPIC', default=None,
+                   help='replay only these topics (default: all)')
+    p.add_argument('--loop', action='store_true', help='start again at the end, until Ctrl-C')
+    p.add_argument('--delay', type=float, default=1.0,
+                   help='seconds to wait after creating the publishers, so that subscribers '
+                        'discover them (default 1)')
+    p.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='SECONDS',
+                   help='before starting, wait up to SECONDS until every replayed topic has '
+                        'a subscriber (default 0: do not wait)')
+
+
+def run(args: argparse.Namespace) -> int:
+    """Replay a run; return 0 when done (or on Ctrl-C).
+
+    Raises
+    ------
+    ValueError
+        On a negative rate, a topic that is not in the run, or a run without messages.
+    RunLogError
+        If the run cannot be read.
+    """
+    from pc_robust_ros.nodes.replay import replay
+
+    if args.rate < 0:
+        raise ValueError(f'--rate must be >= 0, got {args.rate}')
+    reader = RunReader(args.run)
+    for w in reader.warnings:
+        print(f'pc-robust replay: warning: {w}', file=sys.stderr)
+    topics = dict(reader.topics)
+    if args.topics:
+        missing = [t for t in args.topics if t not in topics]
+        if missing:
+            raise ValueError(f'{missing[0]} is not in the run (topics: {", ".join(topics)})')
+        topics = {t: topics[t] for t in args.topics}
+    messages = [(m.log_time_ns, m.topic, bytes(m.payload))
+                for m in reader.messages(list(topics), decode=False)]
+    if not messages:
+        raise ValueError('the run holds no messages to replay')
+    print(f'replaying {len(messages)} messages on {len(topics)} topics from {reader.path} '
+          f'at rate {args.rate:g}', file=sys.stderr)
+    replay(messages, topics, rate=args.rate, loop=args.loop, delay=args.delay,
+           wait_for_subscribers=args.wait_for_subscribers)
+    return 0
