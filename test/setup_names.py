@@ -1,13 +1,22 @@
-"""The executables setup.py declares, read without running setup.py."""
+"""The tables setup.py declares (executables, layers), read without running setup.py."""
 
 import ast
 from pathlib import Path
 
 
-def executables():
-    """Return the names of the EXECUTABLES table of setup.py."""
+def _table(name):
     tree = ast.parse((Path(__file__).resolve().parents[1] / 'setup.py').read_text())
     for node in ast.walk(tree):
-        if isinstance(node, ast.Assign) and getattr(node.targets[0], 'id', '') == 'EXECUTABLES':
-            return list(ast.literal_eval(node.value))
-    raise AssertionError('setup.py has no EXECUTABLES table')
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], 'id', '') == name:
+            return ast.literal_eval(node.value)
+    raise AssertionError(f'setup.py has no {name} table')
+
+
+def executables():
+    """Return the names of the EXECUTABLES table of setup.py."""
+    return list(_table('EXECUTABLES'))
+
+
+def layers():
+    """Return the LAYERS of setup.py, lowest first."""
+    return list(_table('LAYERS'))
