@@ -47,6 +47,7 @@ def test_bad_input_is_one_line_and_exit_2(args, fragment):
     assert len(lines) == 1 and fragment in lines[0], r.stderr
 
 
+@pytest.mark.slow  # over 5 s
 def test_synthesize_json_feeds_analyze(tmp_path, f16_yaml):
     r = run('synthesize', '--params', str(f16_yaml), '--order', '3', '--json', check=True)
     out = json.loads(r.stdout)
@@ -65,6 +66,7 @@ def test_synthesize_json_feeds_analyze(tmp_path, f16_yaml):
     assert bad.returncode == 2 and 'K must be 2x5 (inputs x states), got 2x2' in bad.stderr
 
 
+@pytest.mark.slow  # over 5 s
 def test_synthesize_methods_and_errors(f16_yaml):
     wc = json.loads(run('synthesize', '--method', 'worst_case', '--json', check=True).stdout)
     assert wc['trace_y'] == pytest.approx(726.75660, rel=1e-6)

@@ -13,6 +13,7 @@ import sys
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from truth import references
 
 from pc_robust_ros import __version__
 from pc_robust_ros.analysis import CompareError, compare, fit_decay_rate, quantile, read_run
@@ -111,7 +112,7 @@ def test_labels_stability_and_common_random_numbers(comparison):
     assert comparison.common_random_numbers is True
     assert comparison.warnings == ()
     pc, mc, wc, zero = d.values()
-    # PC order 5 is robustly stable on the whole support U[-1, 1] (docs/numerics.md §4).
+    # PC order 5 is robustly stable on the whole support U[-1, 1].
     assert pc.summary['stability']['stable_fraction'] == 1.0
     assert mc.summary['stability']['stable_fraction'] == 1.0
     assert pc.summary['stability']['max_real_eig_max'] == pytest.approx(-0.1133, abs=2e-3)
@@ -123,7 +124,8 @@ def test_labels_stability_and_common_random_numbers(comparison):
         assert not x.data.truncated and x.data.steps_read == STEPS
         assert x.warnings == ()
     assert pc.summary['synthesis']['lmi_size'] == 72
-    assert mc.summary['synthesis']['scenario_epsilon'] == pytest.approx(0.7929, abs=1e-3)
+    assert mc.summary['synthesis']['scenario_epsilon'] == pytest.approx(
+        references()['scenario_epsilon']['samples'][50], abs=1e-5)
 
 
 def test_mean_square_matches_the_simulation_and_the_logged_topic(comparison, runs):
@@ -236,7 +238,8 @@ def test_outputs_files_tables_and_report(comparison, tmp_path):
     assert len(d0['mean_square']['value']) == STEPS + 1
     assert len(d0['cost']['per_plant']) == SAMPLES
     assert len(d0['certificate']['bound']) == STEPS + 1
-    assert d0['synthesis']['certified_mass'] == pytest.approx(0.93247, abs=1e-5)
+    assert d0['synthesis']['certified_mass'] == pytest.approx(
+        references()['f16']['pc_certified_mass']['orders'][5], abs=1e-5)
     md = files['report'].read_text()
     for key in ('mean_square', 'cost', 'eigenvalues', 'certified_mass'):
         assert f']({files[key].name})' in md

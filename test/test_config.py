@@ -5,6 +5,7 @@ import textwrap
 
 import numpy as np
 import pytest
+from truth import references
 
 from pc_robust_ros.params import (
     ConfigError,
@@ -26,8 +27,9 @@ def test_f16_model(f16):
     assert B[0][4, 0] == 64.94 and B[0][0, 1] == -0.0706
     np.testing.assert_array_equal(f16.Q, np.diag([1e-1, 1e2, 1e-2, 1.0, 1e-3]))
     np.testing.assert_array_equal(f16.R, np.diag([1e2, 5e-3]))
-    # The open-loop nominal A has an unstable eigenvalue at +0.293 (docs/numerics.md §4).
-    assert np.linalg.eigvals(f16.nominal()[0]).real.max() == pytest.approx(0.293, abs=1e-3)
+    # The open-loop nominal A has an unstable eigenvalue at +0.293 (test/data/references.yaml).
+    assert np.linalg.eigvals(f16.nominal()[0]).real.max() == pytest.approx(
+        references()['f16']['open_loop_max_real_eig']['value'], abs=1e-6)
 
 
 def test_node_sections_merge_over_the_wildcard(f16_yaml):

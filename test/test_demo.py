@@ -11,6 +11,7 @@ import pytest
 pytestmark = pytest.mark.ros
 
 
+@pytest.mark.slow  # over 5 s
 def test_demo_end_to_end(tmp_path):
     runs = tmp_path / 'runs'
     exe = Path(sys.prefix) / 'bin' / 'pc-robust'

@@ -44,6 +44,7 @@ def wait_for_file(path, timeout=60):
     return path.exists()
 
 
+@pytest.mark.slow  # over 5 s
 def test_a_run_is_logged_and_readable_by_the_plain_mcap_reader(ros, f16_yaml, tmp_path):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -167,6 +168,7 @@ def test_common_random_numbers_and_bad_gains(ros, f16_yaml, tmp_path):
     node.destroy_node()
 
 
+@pytest.mark.slow  # over 5 s
 def test_sigterm_finishes_the_file_and_sigkill_is_recovered(ros, f16_yaml, tmp_path):
     from pc_robust_ros.nodes.messages import matrix_to_msg
 

@@ -9,6 +9,7 @@ import json
 import shutil
 
 import pytest
+from truth import f16_pc, references
 
 from pc_robust_ros.cli.figure import SUMMARY_NAME, add_arguments, parse_orders, parse_samples, run
 from pc_robust_ros.core import synthesize
@@ -25,9 +26,10 @@ ORDERS, SAMPLES, REPEATS = [1, 2, 3, 4], [5, 50], 5
 SMALL = ['--orders', '1-4', '--samples', '5,50', '--repeats', str(REPEATS)]
 N_SOLVES = 1 + len(ORDERS) + len(SAMPLES) * REPEATS  # worst case, PC, MC
 
-# docs/numerics.md §4: order -> (tr Y*, ||P*||).
-PC_REFERENCE = {1: (773.4129, 1090.5), 2: (749.3371, 1205.0), 3: (740.1519, 1257.1)}
-WORST_CASE = (726.75660, 1342.30)  # docs/numerics.md §6
+# test/data/references.yaml: order -> (tr Y*, ||P*||), and the worst-case limit.
+PC_REFERENCE = {o: f16_pc(o) for o in (1, 2, 3)}
+WORST_CASE = (references()['f16']['worst_case']['trace_y'],
+              references()['f16']['worst_case']['p_norm'])
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -197,6 +199,7 @@ def test_interrupted_sweep_leaves_a_valid_log(f16, tmp_path):
     assert len(select_rows(read_solves(tmp_path / CSV_NAME), specs)) == len(specs)
 
 
+@pytest.mark.slow  # over 5 s
 def test_dask_cluster_gives_identical_results(sweep_dir, sweep_rows, f16_yaml, tmp_path,
                                               capsys):
     distributed = pytest.importorskip('dask.distributed')

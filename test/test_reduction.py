@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from models import flat_model, two_parameter_f16
+from truth import references
 
 from pc_robust_ros.core import synthesize
 from pc_robust_ros.core.problem import sample_parameters
@@ -21,6 +22,7 @@ def test_f16_reduced_against_full(f16, method, kw):
     assert full.blocks['reduced'] is False and red.blocks['reduced'] is True
 
 
+@pytest.mark.slow  # over 5 s
 def test_f16_mc_2000_reduced_against_full(f16):
     red = synthesize(f16, 'mc', samples=2000, seed=11)
     # The full problem has 2000 nearly redundant blocks; cvxopt solves it directly.
@@ -39,7 +41,7 @@ def test_tensor_grid_reduces_to_its_four_corners(f16):
     assert red.trace_y == pytest.approx(full.trace_y, rel=1e-7)
     # The box spanned by the extreme Gauss nodes; its mass is the product of intervals.
     assert red.certified_region['kind'] == 'box' and red.certified_region['mass_method'] == 'exact'
-    lam = 0.8611363115940526  # largest 4-point Gauss-Legendre node
+    lam = references()['f16']['pc_certified_mass']['orders'][3]  # largest 4-point node
     assert red.certified_mass == pytest.approx(lam * lam, rel=1e-12)
 
 
@@ -56,7 +58,8 @@ def test_mc_in_two_dimensions_reduces_to_the_hull(f16):
     assert 0.9 < red.certified_mass < 1.0
 
 
-@pytest.mark.parametrize(('order', 'lam'), [(1, 0.57735), (5, 0.93247), (20, 0.99375)])
+@pytest.mark.parametrize(('order', 'lam'), [
+    (o, references()['f16']['pc_certified_mass']['orders'][o]) for o in (1, 5, 20)])
 def test_certified_mass_of_pc_is_the_extreme_node(f16, order, lam):
     r = synthesize(f16, 'pc', order=order)
     assert r.certified_mass == pytest.approx(lam, abs=1e-5)
@@ -73,9 +76,8 @@ def test_certified_mass_of_mc_is_the_sample_range(f16):
 
 
 def test_scenario_epsilon():
-    assert scenario_epsilon(25, 2000, 1e-6) == pytest.approx(0.0279, abs=5e-4)
-    for S, eps in ((200, 0.259), (500, 0.109), (1000, 0.055)):  # docs/numerics.md §7
-        assert scenario_epsilon(25, S, 1e-6) == pytest.approx(eps, abs=1e-3)
+    for S, eps in references()['scenario_epsilon']['samples'].items():
+        assert scenario_epsilon(25, S, 1e-6) == pytest.approx(eps, abs=1e-5)
     assert scenario_epsilon(25, 20, 1e-6) == 1.0
     with pytest.raises(ValueError, match='scenario_beta'):
         scenario_epsilon(25, 100, 0.0)

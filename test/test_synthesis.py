@@ -6,19 +6,20 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 from models import flat_model, random_model
+from truth import f16_pc, references
 
 from pc_robust_ros.core import SynthesisError, analyze, synthesize
 from pc_robust_ros.core.result import RESULT_KEYS
 
-# docs/numerics.md §4: F-16, Theorem 3, max tr Y, Δ ~ U[-1, 1].
-REFERENCE = {1: (773.4129, 1090.5), 2: (749.3371, 1205.0), 3: (740.1519, 1257.1),
-             5: (733.0808, 1300.7), 10: (728.7584, 1328.8), 20: (727.3276, 1338.4)}
+# F-16, Theorem 3, max tr Y, Δ ~ U[-1, 1]: test/data/references.yaml (an independent
+# cvxpy + CVXOPT solve of the LMI at the Gauss nodes).
+ORDERS = sorted(references()['f16']['theorem3_pc']['orders'])
 
 
-@pytest.mark.parametrize('order', sorted(REFERENCE))
+@pytest.mark.parametrize('order', ORDERS)
 def test_f16_theorem3_reference(f16, order):
     r = synthesize(f16, 'pc', order=order)
-    tr, pn = REFERENCE[order]
+    tr, pn = f16_pc(order)
     assert r.status == 'optimal' and r.solver == 'clarabel'
     assert r.trace_y == pytest.approx(tr, rel=1e-6)
     assert r.p_norm == pytest.approx(pn, rel=1e-3)
@@ -40,7 +41,7 @@ def test_order_zero_is_the_nominal_lqr(f16):
     P = sla.solve_continuous_are(A0, B0, f16.Q, f16.R)
     r = synthesize(f16, 'pc', order=0)
     assert r.trace_y == pytest.approx(np.trace(np.linalg.inv(P)), rel=1e-7)
-    assert r.trace_y == pytest.approx(950.7795, rel=1e-6)
+    assert r.trace_y == pytest.approx(references()['f16']['nominal_lqr']['trace_y'], rel=1e-6)
     # tr Y barely weighs the small eigenvalues of Y (docs/numerics.md §3), so P = Y^-1 and
     # K = W P are known less precisely than tr Y.
     assert np.linalg.norm(r.P - P) <= 1e-4 * np.linalg.norm(P)
@@ -104,7 +105,8 @@ def test_order_20_gain_is_robustly_stable(f16):
     r = synthesize(f16, 'pc', order=20)
     v = r.verification
     assert v['robustly_stable'] and v['verification_set'].startswith('grid of 2001 points')
-    assert v['max_real_eig'] == pytest.approx(-0.1138, abs=2e-4)
+    assert v['max_real_eig'] == pytest.approx(
+        references()['f16']['order20_max_real_eig']['value'], abs=2e-4)
     assert np.isfinite(v['expected_cost']) and v['expected_cost'] > 0
     assert v['lmi_residual'] <= 1e-7
 

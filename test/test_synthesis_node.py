@@ -161,6 +161,7 @@ def test_atomic_model_change_and_failures(ros, f16_yaml, tmp_path):
     client.destroy_node()
 
 
+@pytest.mark.slow  # over 5 s
 def test_busy_and_responsive_during_a_solve(ros, f16_yaml, tmp_path):
     client = rclpy.create_node('busy_client')
     # Every one of 400 samples imposed: a solve of a second or more.

@@ -3,22 +3,25 @@
 import numpy as np
 import pytest
 from models import flat_model
+from truth import references
 
 from pc_robust_ros.core import SynthesisError, synthesize
 from pc_robust_ros.params import model_from_parameters
+
+WC = references()['f16']['worst_case']
 
 
 def test_f16_worst_case_reference(f16):
     r = synthesize(f16, 'worst_case')
     assert r.status == 'optimal' and r.solver == 'clarabel'
-    assert r.trace_y == pytest.approx(726.75660, rel=1e-6)
-    assert r.p_norm == pytest.approx(1342.30, rel=1e-3)
+    assert r.trace_y == pytest.approx(WC['trace_y'], rel=1e-6)
+    assert r.p_norm == pytest.approx(WC['p_norm'], rel=1e-3)
     assert r.blocks['count'] == 2 and r.blocks['points'] == 2
     # The LMI holds on a dense grid of the whole support [-1, 1].
     v = r.verification
     assert v['verification_set'].startswith('grid of 2001 points on [-1, 1]')
     assert v['lmi_max_eig_on_set'] <= 1e-7 and v['lmi_holds_fraction'] == 1.0
-    assert v['max_real_eig'] == pytest.approx(-0.11387, abs=2e-5)
+    assert v['max_real_eig'] == pytest.approx(WC['max_real_eig'], abs=2e-5)
     assert r.certified_region['kind'] == 'box' and r.certified_mass == 1.0
     assert r.worst_case_gap is None  # it is the reference
 
@@ -58,7 +61,7 @@ def test_non_affine_worst_case_is_a_grid_not_a_proof():
 
 
 def test_truncated_normal_gives_a_converging_pc_design(f16):
-    # docs/numerics.md §5: with N(0, 1) the Hermite nodes spread and the design keeps getting
+    # With N(0, 1) the Hermite nodes spread (docs/numerics.md §5) and the design keeps getting
     # more conservative; truncated to [-1, 1] it converges to the worst case.
     p = dict(f16.source)
     p['model.uncertainty.densities'] = ['truncated_normal(0, 1, -1, 1)']
@@ -67,4 +70,4 @@ def test_truncated_normal_gives_a_converging_pc_design(f16):
     ys = [synthesize(model, 'pc', order=o, verify=False).trace_y for o in (1, 5, 10, 20)]
     assert all(np.diff(ys) < 0) and ys[-1] >= wc - 1e-9 * wc
     assert (ys[-1] - wc) / wc < 2e-3
-    assert wc == pytest.approx(726.75660, rel=1e-6)  # same support box as U[-1, 1]
+    assert wc == pytest.approx(WC['trace_y'], rel=1e-6)  # same support box as U[-1, 1]
