@@ -27,6 +27,7 @@ from pc_robust_ros.core.result import to_jsonable
 from pc_robust_ros.runs import RunLogError, RunReader, RunWriter, cdr
 from pc_robust_ros.runs import writer as writer_module
 from pc_robust_ros.runs.metadata import model_metadata, versions_metadata
+from pc_robust_ros.runs.reader import RunCorruptError
 from pc_robust_ros.runs.schema import (
     FLOAT64,
     FLOAT64_MULTIARRAY,
@@ -355,8 +356,18 @@ def test_corrupt_files_raise_a_clear_error(tmp_path):
     garbage = bytearray(data)
     garbage[chunks[0][0]] = 0x00  # a record of opcode 0 in the middle of the data
     (tmp_path / 'garbage.mcap').write_bytes(garbage)
-    with pytest.raises(RunLogError, match='corrupt'):
-        RunReader(tmp_path / 'garbage.mcap')
+    # With its summary intact, the index still locates every chunk: nothing is lost.
+    r = RunReader(tmp_path / 'garbage.mcap')
+    assert r.message_count == sum(len(m) for _, m in chunks) and not r.truncated
+    # Without one (the file cut off), the damaged framing is an error, with its offset.
+    (tmp_path / 'garbage_cut.mcap').write_bytes(garbage[:chunks[-1][0]])
+    with pytest.raises(RunCorruptError, match=r'corrupt MCAP file: invalid record \(opcode') \
+            as info:
+        RunReader(tmp_path / 'garbage_cut.mcap')
+    assert info.value.offset == chunks[0][0]
+    salvaged = RunReader(tmp_path / 'garbage_cut.mcap', salvage=True)
+    assert salvaged.damage.kind == 'corrupt' and salvaged.damage.offset == chunks[0][0]
+    assert salvaged.message_count == len(chunks[0][1])
     (tmp_path / 'empty_run').mkdir()
     with pytest.raises(RunLogError, match='expected one .mcap file'):
         RunReader(tmp_path / 'empty_run')

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -127,33 +125,12 @@ class RunData:
         return int(round(self.t[-1] / self.dt))
 
 
-def _reader_or_salvage(path: Path) -> tuple[Any, list[str], Any]:
-    """Open a run; a corrupt file is read up to its first bad record.
-
-    Returns the reader (or None), warnings, and a temporary directory to clean up.
-    """
+def _open(path: Path) -> RunReader:
+    """Open a run; a corrupt file is read up to its damage (the reader says where)."""
     try:
-        return RunReader(path), [], None
+        return RunReader(path, salvage=True)
     except RunLogError as exc:
-        reason = exc.reason
-        if not reason.startswith('corrupt MCAP file') or 'bad magic' in reason:
-            raise CompareError(f'not a run: {exc}') from None
-        where = re.search(r'\(record at byte (\d+)\)', reason)
-        warning = f'{Path(exc.path).name} is corrupt ({reason.split(": ", 1)[-1]})'
-        if where is None:
-            return None, [warning + '; nothing could be read'], None
-        pos = int(where.group(1))
-        tmp = tempfile.TemporaryDirectory(prefix='pc_robust_compare_')
-        cut = Path(tmp.name) / Path(exc.path).name
-        with open(exc.path, 'rb') as src:
-            cut.write_bytes(src.read(pos))
-        try:
-            reader = RunReader(cut)
-        except RunLogError as exc2:
-            tmp.cleanup()
-            return None, [warning + f'; nothing could be read ({exc2.reason})'], None
-        reader.truncated = True
-        return reader, [warning + f'; read the {pos} bytes before the damage'], tmp
+        raise CompareError(f'not a run: {exc}') from None
 
 
 def _json_or_text(text: str) -> Any:
@@ -246,25 +223,19 @@ def read_run(path: str | os.PathLike[str]) -> RunData:
         simulator topics and no run record.
     """
     p = Path(path)
-    reader, warnings, tmp = _reader_or_salvage(p)
-    try:
-        if reader is None:
-            return RunData(p, None, None, {}, None, None, None, None, None, None, None, None,
-                           None, None, None, None, True, tuple(warnings))
-        with reader:
-            return _extract(p, reader, warnings)
-    finally:
-        if tmp is not None:
-            tmp.cleanup()
+    with _open(p) as reader:
+        return _extract(p, reader, [])
 
 
-def _extract(p: Path, reader: Any, warnings: list[str]) -> RunData:
-    for w in reader.warnings:
-        if w.startswith(f'{METADATA_FILE} lists '):
+def _extract(p: Path, reader: RunReader, warnings: list[str]) -> RunData:
+    for note in reader.notes:
+        text = note.text
+        if note.kind == 'bag_metadata' and text.startswith(METADATA_FILE + ' lists'):
             # The rosbag2 summary is written at the end of a run: a cut-off file holds less.
-            w = (f'{METADATA_FILE} lists other topics or message counts than the file holds'
-                 + (' (it was written before the file was cut)' if reader.truncated else ''))
-        warnings.append(w)
+            text = (f'{METADATA_FILE} lists other topics or message counts than the file holds'
+                    + (' (it was written before the file was cut)' if reader.truncated else ''))
+        if note.kind != 'reindexed':  # said below, with the steps the run kept
+            warnings.append(text)
     cut = False
     node = _find_node(reader.topics)
     run_record = reader.metadata.get('run', {})
@@ -363,19 +334,26 @@ def _extract(p: Path, reader: Any, warnings: list[str]) -> RunData:
         elif dt is None:
             warnings.append('the run does not record dt: no time axis, no trajectories')
         else:
+            # A cut-off file (reindexed or not) ends anywhere in a step.
+            cut_off = bool(reader.truncated or reader.reindexed)
             X, U, x0 = _trajectories(states.values, None if ut is None else ut.values, x0, K,
-                                     model, node, bool(reader.truncated), warnings)
+                                     model, node, cut_off, warnings)
             k = X.shape[0] - (1 if x0 is not None else 0)
             t = (np.arange(k + 1) if x0 is not None else np.arange(1, k + 1)) * dt
             if steps is not None and k < steps:
                 cut = True
-                warnings.append(f'the run is cut off: {k} of {steps} steps read '
-                                f'(t <= {k * dt:g} of {steps * dt:g} s)')
-    # The file read may be a salvaged copy in a temporary directory: name the original.
-    mcap_path = p if p.is_file() else p / reader.path.name
-    return RunData(p, mcap_path, node, info, report, model, model_hash, K, deltas, x0, dt,
+                kept = f'{k} of {steps} steps read (t <= {k * dt:g} of {steps * dt:g} s)'
+                warnings.append(f'the run is cut off: {kept}' if reader.reindexed is None
+                                else f'{_reindexed(reader)}; {kept}')
+    if reader.reindexed is not None and not cut:
+        warnings.append(_reindexed(reader))
+    return RunData(p, reader.path, node, info, report, model, model_hash, K, deltas, x0, dt,
                    steps, t, X, U, ms_logged, bool(reader.truncated or cut),
                    tuple(dict.fromkeys(warnings)))
+
+
+def _reindexed(reader: RunReader) -> str:
+    return next(n.text for n in reader.notes if n.kind == 'reindexed')
 
 
 def _trajectories(states: FloatArray, inputs: FloatArray | None, x0: FloatArray | None,

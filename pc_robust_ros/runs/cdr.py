@@ -209,8 +209,11 @@ class MultiArray:
 
 
 def layout(buf: bytes | memoryview) -> tuple[tuple[str, ...], tuple[int, ...], int, int]:
-    # Returns labels, shape, and where and how many values to read, after checking the
-    # layout is the row-major one this package writes (data_offset may be > 0).
+    """Return a Float64MultiArray's labels, shape, first value's byte offset and count.
+
+    The layout must be the row-major one this package writes (``data_offset`` may be
+    > 0), else ValueError names the field that is wrong.
+    """
     cdr = _CdrIn(buf)
     ndim = cdr.u32('layout.dim')
     labels, sizes, strides = [], [], []

@@ -10,7 +10,9 @@ from pc_robust_ros.core.model import UncertainModel
 
 __all__ = ['model_metadata', 'versions_metadata', 'check_metadata', 'as_str']
 
+
 def as_str(value: Any) -> str:
+    """Return a metadata value: a str as it is, anything else as JSON."""
     return value if isinstance(value, str) else json.dumps(value, sort_keys=True, default=str)
 
 
@@ -39,6 +41,7 @@ def versions_metadata() -> dict[str, str]:
 
 
 def check_metadata(name: Any, data: Any) -> dict[str, str]:
+    """Return a metadata record as str -> str, or raise ValueError naming the bad key."""
     if not isinstance(name, str) or not name:
         raise ValueError(f'metadata name must be a non-empty str, got {name!r}')
     if not isinstance(data, Mapping):

@@ -1,40 +1,107 @@
-"""Reading a run: a run directory or its MCAP file, a cut-off one included."""
+"""Reading a run: a run directory or its MCAP file, through the ``mcap`` library.
+
+A complete file (footer, summary and indexes, as :class:`~pc_robust_ros.runs.writer.RunWriter`
+leaves it) is read with mcap's seeking reader. A file cut off by a crash has no
+summary: it is read with mcap's stream reader up to its last complete chunk, and the
+reader says so through :attr:`RunReader.damage` (a :class:`Damage`, never a parsed
+message) and a warning that names ``pc-robust reindex``, which turns such a file into
+a complete run. A corrupt file (a chunk whose CRC fails, a malformed record) raises
+:class:`RunCorruptError` with the offset of the damage, or with ``salvage=True`` is
+read up to it.
+
+Float64MultiArray payloads are decoded straight into numpy arrays
+(:meth:`RunReader.series`), which keeps reading as fast as the library's own plain
+reader (``bench/bench_runs.py``).
+"""
 
 from __future__ import annotations
 
+import io
 import os
 import struct
-import zlib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, NamedTuple
 
 import numpy as np
 import yaml
+from mcap.exceptions import EndOfFile, McapError
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
+from mcap.records import Statistics as McapStatistics
+from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from numpy.typing import NDArray
 
 from .cdr import DECODERS, layout
 from .errors import RunLogError
-from .schema import FLOAT64, FLOAT64_MULTIARRAY, METADATA_FILE
+from .schema import FLOAT64, FLOAT64_MULTIARRAY, METADATA_FILE, REINDEX_RECORD
 
-__all__ = ['RunReader', 'TopicInfo', 'RunMessage', 'TopicSeries']
+__all__ = ['RunReader', 'TopicInfo', 'RunMessage', 'RawMessage', 'TopicSeries', 'Damage',
+           'Note', 'RunCorruptError', 'REINDEX_HINT']
 
 FloatArray = NDArray[np.float64]
 
-_U32 = struct.Struct('<I')
-
 _MAGIC = b'\x89MCAP0\r\n'
-_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
-_OP_METADATA, _OP_DATA_END, _OP_STATISTICS = 0x0C, 0x0F, 0x0B
-_MSG_HEAD = struct.Struct('<HIQQ')
-_CHUNK_HEAD = struct.Struct('<QQQI')
-_U16 = struct.Struct('<H')
-_U64 = struct.Struct('<Q')
+#: What a warning about a cut-off run tells the user to do ({run}: the run's path).
+REINDEX_HINT = 'run `pc-robust reindex {run}` to make it a complete rosbag2 run'
+#: Exceptions of the mcap library and of struct that mean "this record is broken".
+_BROKEN = (McapError, CRCValidationError, struct.error, UnicodeDecodeError, ValueError,
+           IndexError)
 
 
-class _CorruptError(Exception):
-    """Malformed content (not a cut-off): becomes a RunLogError naming the file."""
+class RunCorruptError(RunLogError):
+    """A file whose records break before its end: not a cut-off, damage.
+
+    Attributes
+    ----------
+    offset
+        Bytes of intact records from the start of the file (before the damage).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], reason: str, offset: int) -> None:
+        self.offset = offset
+        super().__init__(path, reason)
+
+
+@dataclass(frozen=True)
+class Damage:
+    """Why a file's records end before its footer, and where.
+
+    Attributes
+    ----------
+    kind
+        ``'cut'`` (the file ends early: a crash) or ``'corrupt'`` (salvaged up to damage).
+    where
+        ``'before the first record'``, ``'no summary'``, ``'in the summary'``,
+        ``'incomplete record'``, ``'zeros'``, ``'closing magic'`` or, for damage,
+        what broke.
+    offset
+        Bytes of intact records kept, from the start of the file.
+    size
+        The file's size in bytes.
+    chunks
+        Complete chunks read.
+    """
+
+    kind: str
+    where: str
+    offset: int
+    size: int
+    chunks: int
+
+
+@dataclass(frozen=True)
+class Note:
+    """One thing the reader noticed: its kind, for code, and its text, for the user.
+
+    ``kind`` is ``'damage'`` (the file is cut off or salvaged), ``'reindexed'``,
+    ``'statistics'`` (the summary's message count differs), ``'bag_metadata'``
+    (``metadata.yaml`` lists other topics or counts, or is unreadable) or ``'qos'``.
+    """
+
+    kind: str
+    text: str
 
 
 @dataclass(frozen=True)
@@ -101,46 +168,174 @@ class TopicSeries:
     labels: tuple[str, ...] | None = None
 
 
-def _str_at(buf: Any, p: int, end: int, what: str) -> tuple[str, int]:
-    if p + 4 > end:
-        raise _CorruptError(f'{what} is cut inside its record')
-    n = _U32.unpack_from(buf, p)[0]
-    q = p + 4 + n
-    if q > end:
-        raise _CorruptError(f'{what} runs past the end of its record')
+class RawMessage(NamedTuple):
+    """A message as read: its times, channel id, sequence and CDR bytes."""
+
+    log_time: int
+    channel_id: int
+    publish_time: int
+    sequence: int
+    data: bytes
+
+
+@dataclass
+class _Contents:
+    """Everything a file's records hold, as the two reading paths collect it."""
+
+    header: tuple[str, str] | None = None
+    schemas: dict[int, Schema] | None = None
+    channels: dict[int, Channel] | None = None
+    metadata: dict[str, dict[str, str]] | None = None
+    messages: list[RawMessage] | None = None
+    chunks: int = 0
+    statistics: McapStatistics | None = None
+    damage: Damage | None = None
+
+    def __post_init__(self) -> None:
+        self.schemas = {} if self.schemas is None else self.schemas
+        self.channels = {} if self.channels is None else self.channels
+        self.metadata = {} if self.metadata is None else self.metadata
+        self.messages = [] if self.messages is None else self.messages
+
+    def take(self, record: Any) -> None:
+        """Keep what a record of the data section says (chunks are broken up by the caller)."""
+        if isinstance(record, Message):
+            self.messages.append(RawMessage(record.log_time, record.channel_id,  # type: ignore
+                                          record.publish_time, record.sequence, record.data))
+        elif isinstance(record, Schema):
+            self.schemas[record.id] = record  # type: ignore[index]
+        elif isinstance(record, Channel):
+            self.channels[record.id] = record  # type: ignore[index]
+        elif isinstance(record, Metadata):
+            self.metadata[record.name] = dict(record.metadata)  # type: ignore[index]
+        elif isinstance(record, Header):
+            self.header = (record.profile, record.library)
+        elif isinstance(record, McapStatistics):
+            self.statistics = record
+
+
+def _read_complete(f: IO[bytes], validate: bool) -> _Contents:
+    """Read a file that has a footer and a summary with mcap's seeking reader."""
+    reader = SeekingReader(f, validate_crcs=validate, record_size_limit=None)
+    summary = reader.get_summary()
+    if summary is None:
+        raise McapError('the file has no summary section')
+    got = _Contents(header=None, schemas=dict(summary.schemas),
+                    channels=dict(summary.channels), statistics=summary.statistics)
+    header = reader.get_header()
+    got.header = (header.profile, header.library)
+    for record in reader.iter_metadata():
+        got.metadata[record.name] = dict(record.metadata)  # type: ignore[index]
+    for _, channel, m in reader.iter_messages(log_time_order=False):
+        got.messages.append(RawMessage(m.log_time, channel.id, m.publish_time,  # type: ignore
+                                     m.sequence, m.data))
+    got.chunks = len(summary.chunk_indexes)
+    return got
+
+
+_HEAD = struct.Struct('<BQ')
+_OPCODE_DATA_END, _OPCODE_FOOTER = 0x0F, 0x02
+
+
+def _frame(data: bytes) -> tuple[int, str, bool]:
+    """Walk the record framing (opcode, length) of a file; return where intact records end.
+
+    Returns the end offset of the last complete top-level record, why the walk
+    stopped (``''`` at the footer, ``'end'``, ``'zeros'``, ``'opcode 0'`` or
+    ``'incomplete record'``) and whether the data-end record was passed.
+    """
+    pos, size, in_summary = 8, len(data), False
+    while pos < size:
+        if size - pos < _HEAD.size:
+            return pos, 'incomplete record', in_summary
+        op, length = _HEAD.unpack_from(data, pos)
+        if op == 0:
+            zeros = data.count(0, pos) == size - pos
+            return pos, 'zeros' if zeros else 'opcode 0', in_summary
+        end = pos + _HEAD.size + length
+        if end > size:
+            return pos, 'incomplete record', in_summary
+        pos = end
+        if op == _OPCODE_DATA_END:
+            in_summary = True
+        elif op == _OPCODE_FOOTER:
+            return pos, '', in_summary
+    return pos, 'end', in_summary
+
+
+def _read_stream(data: bytes, path: Path, salvage: bool) -> _Contents:
+    """Read the intact records of a file in order, with mcap's stream reader.
+
+    The record framing decides where the intact records end; the library parses
+    them. Only complete chunks whose CRC holds are kept. A file that simply ends
+    early is cut off (``damage.kind == 'cut'``); one whose records break before its
+    end is corrupt, raised as :class:`RunCorruptError` unless ``salvage``.
+    """
+    got = _Contents()
+    size = len(data)
+    if size < 8 and _MAGIC.startswith(data):
+        got.damage = Damage('cut', 'before the first record', 0, size, 0)
+        return got
+    if data[:8] != _MAGIC:
+        raise RunCorruptError(path, 'corrupt MCAP file: not an MCAP file (bad magic)', 0)
+    end, stop, in_summary = _frame(data)
+    if stop == 'opcode 0':
+        damage = f'invalid record (opcode 0x00) at byte {end}'
+        if not salvage:
+            raise RunCorruptError(path, f'corrupt MCAP file: {damage}', end)
+    good = 8
+    prefix = io.BytesIO(data[:end])
     try:
-        return bytes(buf[p + 4:q]).decode('utf-8'), q
-    except UnicodeDecodeError:
-        raise _CorruptError(f'{what} is not UTF-8') from None
-
-
-def _map_at(buf: Any, p: int, end: int, what: str) -> tuple[dict[str, str], int]:
-    if p + 4 > end:
-        raise _CorruptError(f'{what} is cut inside its record')
-    q = p + 4 + _U32.unpack_from(buf, p)[0]
-    if q > end:
-        raise _CorruptError(f'{what} runs past the end of its record')
-    p += 4
-    out = {}
-    while p < q:
-        k, p = _str_at(buf, p, q, what)
-        v, p = _str_at(buf, p, q, what)
-        out[k] = v
-    return out, q
+        for record in StreamReader(prefix, emit_chunks=True, record_size_limit=None).records:
+            if isinstance(record, Chunk):
+                for inner in breakup_chunk(record, validate_crc=True):
+                    got.take(inner)
+                got.chunks += 1
+            else:
+                got.take(record)
+            good = prefix.tell()  # the end of the records read so far
+    except EndOfFile:
+        pass  # the intact prefix ends without a footer: a cut-off
+    except _BROKEN as exc:
+        last = prefix.tell() >= end
+        if not (last and stop in ('end', 'zeros', 'incomplete record')):
+            reason = (f'a chunk CRC does not match its data (record at byte {good})'
+                      if isinstance(exc, CRCValidationError) else f'{exc} (record at byte {good})')
+            if not salvage:
+                raise RunCorruptError(path, f'corrupt MCAP file: {reason}', good) from None
+            got.damage = Damage('corrupt', reason, good, size, got.chunks)
+            return got
+        # The last record is complete in length but not in content (a crash left it
+        # unwritten): a cut-off like any other.
+        stop = 'incomplete record'
+        end = good
+    if stop == 'opcode 0':
+        got.damage = Damage('corrupt', damage, end, size, got.chunks)
+    elif stop == '':
+        rest = data[end:]
+        if rest != _MAGIC:
+            got.damage = Damage('cut', 'closing magic', end, size, got.chunks)
+    else:
+        where = {'end': 'in the summary' if in_summary else 'no summary'}.get(stop, stop)
+        got.damage = Damage('cut', where, end, size, got.chunks)
+    return got
 
 
 class RunReader:
     """Read a run log: a run directory or its ``.mcap`` file.
 
-    The file is read at once. One written by :class:`RunWriter` and closed reads
-    completely; one cut off by a crash (no summary or footer, perhaps a partial last
-    record) reads up to its last complete chunk, with ``truncated`` set and a warning.
+    The file is read at once. One written by :class:`~pc_robust_ros.runs.writer.RunWriter`
+    and closed reads completely; one cut off by a crash reads up to its last complete
+    chunk, with :attr:`damage` set and a warning that names ``pc-robust reindex``.
 
     Parameters
     ----------
     path
         A run directory (its ``metadata.yaml`` names the file; else its one ``.mcap``)
         or an ``.mcap`` file.
+    salvage
+        Read a corrupt file up to its damage (``damage.kind == 'corrupt'``) instead of
+        raising :class:`RunCorruptError`.
 
     Attributes
     ----------
@@ -150,61 +345,79 @@ class RunReader:
         The run directory, when one was given.
     header : tuple of str
         The MCAP header's profile and library.
+    damage : Damage or None
+        Why and where the file ends early; None for a complete file.
     truncated : bool
-        Whether the file was cut off.
-    warnings : list of str
-        What the reader noticed.
+        Whether the file was cut off or salvaged (``damage is not None``).
+    reindexed : dict or None
+        The record ``pc-robust reindex`` left in a file it rebuilt.
+    notes : list of Note
+        What the reader noticed (:attr:`warnings` holds their texts).
     topics : dict
         Per topic name, its :class:`TopicInfo`.
     metadata : dict
         The MCAP metadata records, name -> {key: value}.
     bag_metadata : dict or None
         The ``rosbag2_bagfile_information`` of ``metadata.yaml``, when there is one.
-    chunks : list of tuple
-        The complete chunks read: (file offset, record length, message count).
+    chunks : int
+        Complete chunks read.
     message_count, start_ns, end_ns
         Messages read, and their first and last log times (0 when none).
 
     Raises
     ------
     RunLogError
-        If the path does not hold a readable run, or the file is corrupt (not a cut-off:
-        a bad magic, a chunk whose CRC fails, a malformed record).
+        If the path does not hold a readable run.
+    RunCorruptError
+        If the file is corrupt (a bad magic, a chunk whose CRC fails, a malformed
+        record), unless ``salvage``.
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, salvage: bool = False) -> None:
         p = Path(path)
-        self.warnings: list[str] = []
+        self.notes: list[Note] = []
         self.bag_metadata: dict[str, Any] | None = None
         self.directory = p if p.is_dir() else None
         self.path = self._locate(p)
         try:
             with open(self.path, 'rb') as f:
-                self._buf = f.read()
+                size = os.fstat(f.fileno()).st_size
+                got = self._read(f, size, salvage)
         except OSError as exc:
             raise RunLogError(self.path, f'cannot read the run file: {exc.strerror or exc}'
                               ) from None
-        self._buffers: list[bytes] = [self._buf]
-        self._schemas: dict[int, tuple[str, str]] = {}
-        self._channels: dict[int, tuple[str, str, int, dict[str, str]]] = {}
-        self._index: list[tuple[int, int, int, int, int, int, int]] = []
-        self.metadata: dict[str, dict[str, str]] = {}
-        self.chunks: list[tuple[int, int, int]] = []
-        self.truncated = False
-        self.header: tuple[str, str] | None = None
-        self._statistics_count: int | None = None
-        try:
-            self._scan()
-        except RunLogError:
-            raise
-        except _CorruptError as exc:
-            raise RunLogError(self.path, f'corrupt MCAP file: {exc}') from None
-        except (struct.error, ValueError, IndexError, RuntimeError) as exc:
-            raise RunLogError(self.path, f'corrupt MCAP file: {exc}') from None
-        self._index.sort()
-        self._finish()
+        self.header = got.header
+        self.metadata: dict[str, dict[str, str]] = got.metadata  # type: ignore[assignment]
+        self.damage = got.damage
+        self.truncated = got.damage is not None
+        self.chunks = got.chunks
+        # Log-time order; ties in file order (sort is stable).
+        self._messages = sorted(got.messages, key=lambda m: m.log_time)  # type: ignore
+        self._channels = got.channels or {}
+        #: The MCAP schema and channel records, by id (for tools that rewrite the file).
+        self.schemas: dict[int, Schema] = got.schemas or {}
+        self.channels: dict[int, Channel] = self._channels
+        self._types = {cid: (got.schemas[ch.schema_id].name  # type: ignore[index]
+                             if ch.schema_id in got.schemas else '')  # type: ignore[operator]
+                       for cid, ch in self._channels.items()}
+        self.reindexed = self.metadata.get(REINDEX_RECORD)
+        self._describe(got)
 
-    # -- locating ---------------------------------------------------------------------
+    # -- reading -----------------------------------------------------------------------
+    def _read(self, f: IO[bytes], size: int, salvage: bool) -> _Contents:
+        if size >= 16:
+            f.seek(size - 8)
+            if f.read(8) == _MAGIC:
+                try:
+                    f.seek(0)
+                    return _read_complete(f, validate=True)
+                except _BROKEN + (EndOfFile,):
+                    # A chunk whose CRC fails, or a footer without a usable summary: read
+                    # the records in order, which finds (or salvages up to) the damage.
+                    pass
+        f.seek(0)
+        return _read_stream(f.read(), self.path, salvage)
+
     def _locate(self, p: Path) -> Path:
         if p.is_file():
             return p
@@ -218,8 +431,8 @@ class RunReader:
                 files = [str(f) for f in info['relative_file_paths']]
                 self.bag_metadata = info
             except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
-                self.warnings.append(f'{METADATA_FILE} is unreadable ({exc}); using the .mcap '
-                                     f'file of the directory')
+                self._note('bag_metadata', f'{METADATA_FILE} is unreadable ({exc}); using the '
+                                           '.mcap file of the directory')
             else:
                 if len(files) != 1:
                     raise RunLogError(meta, f'expected one file in relative_file_paths, '
@@ -231,209 +444,67 @@ class RunReader:
                                  f'{len(found)}')
         return found[0]
 
-    # -- scanning ---------------------------------------------------------------------
-    def _scan(self) -> None:
-        buf = self._buf
-        size = len(buf)
-        name = self.path.name
-        if size < 8 or buf[:8] != _MAGIC:
-            if _MAGIC.startswith(buf[:8]) and size < 8:
-                self._cut(f'{name} is cut off before its first record')
-                return
-            raise _CorruptError('not an MCAP file (bad magic)')
-        pos = 8
-        in_summary = False
-        while True:
-            if pos == size:
-                what = 'in its summary' if in_summary else 'with no summary'
-                self._cut(f'{name} is cut off {what}: recovered {self._n()} messages from '
-                          f'{len(self.chunks)} complete chunks')
-                return
-            if size - pos < 9 or pos + 9 + _U64.unpack_from(buf, pos + 1)[0] > size:
-                if buf.count(0, pos) == size - pos:
-                    tail = f'; the last {size - pos} bytes are zeros'
-                else:
-                    tail = f'; the last {size - pos} bytes are an incomplete record'
-                self._cut(f'{name} is cut off: recovered {self._n()} messages from '
-                          f'{len(self.chunks)} complete chunks{tail}')
-                return
-            op = buf[pos]
-            body = pos + 9
-            end = body + _U64.unpack_from(buf, pos + 1)[0]
-            if op == 0:
-                if buf.count(0, pos) == size - pos:
-                    self._cut(f'{name} is cut off: recovered {self._n()} messages from '
-                              f'{len(self.chunks)} complete chunks; the last {size - pos} '
-                              f'bytes are zeros')
-                    return
-                raise _CorruptError(f'invalid record (opcode 0x00) at byte {pos}')
-            try:
-                self._record(op, body, end)
-            except _CorruptError as exc:
-                raise _CorruptError(f'{exc} (record at byte {pos})') from None
-            pos = end
-            if op == _OP_DATA_END:
-                in_summary = True
-            elif op == _OP_FOOTER:
-                break
-        rest = buf[pos:]
-        if rest != _MAGIC:
-            if _MAGIC.startswith(rest):
-                self._cut(f'{name} is cut off in its closing magic; all '
-                          f'{self._n()} messages are there')
-            else:
-                self.warnings.append(f'{name} has {len(rest)} unexpected bytes after its '
-                                     f'footer')
-
-    def _n(self) -> int:
-        return len(self._index)
-
-    def _cut(self, warning: str) -> None:
-        self.truncated = True
-        self.warnings.append(warning)
-
-    def _record(self, op: int, p: int, end: int) -> None:
-        buf = self._buf
-        if op == _OP_CHUNK:
-            self._chunk(p, end)
-        elif op == _OP_MESSAGE:
-            self._message(buf, 0, p, end)
-        elif op == _OP_SCHEMA:
-            self._schema(buf, p, end)
-        elif op == _OP_CHANNEL:
-            self._channel(buf, p, end)
-        elif op == _OP_METADATA:
-            name, q = _str_at(buf, p, end, 'metadata name')
-            self.metadata[name], _ = _map_at(buf, q, end, f'metadata {name!r}')
-        elif op == _OP_HEADER:
-            profile, q = _str_at(buf, p, end, 'header profile')
-            library, _ = _str_at(buf, q, end, 'header library')
-            self.header = (profile, library)
-        elif op == _OP_STATISTICS:
-            if end - p < 8:
-                raise _CorruptError('statistics record is too short')
-            self._statistics_count = _U64.unpack_from(buf, p)[0]
-        # Indexes, attachments, summary offsets: not needed to read the messages.
-
-    def _chunk(self, p: int, end: int) -> None:
-        buf = self._buf
-        if end - p < _CHUNK_HEAD.size + 4:
-            raise _CorruptError('chunk record is too short')
-        _, _, usize, crc = _CHUNK_HEAD.unpack_from(buf, p)
-        compression, q = _str_at(buf, p + _CHUNK_HEAD.size, end, 'chunk compression')
-        if q + 8 > end:
-            raise _CorruptError('chunk record is too short')
-        n = _U64.unpack_from(buf, q)[0]
-        start, stop = q + 8, q + 8 + n
-        if stop > end:
-            raise _CorruptError('chunk records run past the end of the chunk')
-        if compression == '':
-            data: Any = memoryview(buf)[start:stop]
-            index, base = 0, start
-        else:
-            data = self._decompress(compression, memoryview(buf)[start:stop], usize)
-            self._buffers.append(data)
-            index, base = len(self._buffers) - 1, 0
-        if len(data) != usize:
-            raise _CorruptError(f'chunk holds {len(data)} bytes, its header says {usize}')
-        if crc and zlib.crc32(data) != crc:
-            raise _CorruptError('chunk CRC does not match its data')
-        before = len(self._index)
-        source = self._buffers[index]
-        i, limit = base, base + usize
-        while i < limit:
-            if limit - i < 9:
-                raise _CorruptError('chunk ends inside a record header')
-            op = source[i]
-            body = i + 9
-            stop_ = body + _U64.unpack_from(source, i + 1)[0]
-            if stop_ > limit:
-                raise _CorruptError('a record runs past the end of its chunk')
-            if op == _OP_MESSAGE:
-                self._message(source, index, body, stop_)
-            elif op == _OP_CHANNEL:
-                self._channel(source, body, stop_)
-            elif op == _OP_SCHEMA:
-                self._schema(source, body, stop_)
-            i = stop_
-        self.chunks.append((p - 9, end - p + 9, len(self._index) - before))
-
-    def _decompress(self, compression: str, data: memoryview, usize: int) -> bytes:
-        if compression == 'lz4':
-            import lz4.frame
-
-            return lz4.frame.decompress(data)
-        if compression == 'zstd':
-            try:
-                import zstandard
-            except ImportError:
-                raise RunLogError(self.path, 'the file has zstd chunks; install the '
-                                             'zstandard package to read it') from None
-            return zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
-        raise _CorruptError(f'unknown chunk compression {compression!r}')
-
-    def _message(self, source: Any, index: int, p: int, end: int) -> None:
-        if end - p < _MSG_HEAD.size:
-            raise _CorruptError('message record is too short')
-        channel, seq, log_ns, pub_ns = _MSG_HEAD.unpack_from(source, p)
-        if channel not in self._channels:
-            raise _CorruptError(f'message on unknown channel {channel}')
-        self._index.append((log_ns, len(self._index), channel, pub_ns, seq, index,
-                            p + _MSG_HEAD.size, end))
-
-    def _schema(self, buf: Any, p: int, end: int) -> None:
-        if end - p < 2:
-            raise _CorruptError('schema record is too short')
-        sid = _U16.unpack_from(buf, p)[0]
-        name, q = _str_at(buf, p + 2, end, 'schema name')
-        encoding, _ = _str_at(buf, q, end, 'schema encoding')
-        self._schemas[sid] = (name, encoding)
-
-    def _channel(self, buf: Any, p: int, end: int) -> None:
-        if end - p < 4:
-            raise _CorruptError('channel record is too short')
-        cid, sid = struct.unpack_from('<HH', buf, p)
-        topic, q = _str_at(buf, p + 4, end, 'channel topic')
-        encoding, q = _str_at(buf, q, end, 'channel message encoding')
-        meta, _ = _map_at(buf, q, end, 'channel metadata')
-        if sid and sid not in self._schemas:
-            raise _CorruptError(f'channel {topic} refers to unknown schema {sid}')
-        self._channels[cid] = (topic, encoding, sid, meta)
-
-    # -- summary ------------------------------------------------------------------------
-    def _finish(self) -> None:
+    # -- what was read -----------------------------------------------------------------
+    def _describe(self, got: _Contents) -> None:
         counts: dict[int, int] = {}
-        for entry in self._index:
-            counts[entry[2]] = counts.get(entry[2], 0) + 1
+        for m in self._messages:
+            counts[m.channel_id] = counts.get(m.channel_id, 0) + 1
         self.topics: dict[str, TopicInfo] = {}
-        self._types: dict[int, str] = {}
-        for cid, (topic, _enc, sid, meta) in self._channels.items():
-            type_name = self._schemas[sid][0] if sid else ''
-            self._types[cid] = type_name
+        for cid, ch in self._channels.items():
+            type_name = self._types[cid]
             qos: tuple[dict[str, Any], ...] = ()
-            text = meta.get('offered_qos_profiles', '')
+            text = ch.metadata.get('offered_qos_profiles', '')
             if text:
                 try:
                     loaded = yaml.safe_load(text)
                     qos = tuple(loaded) if isinstance(loaded, list) else ()
                 except yaml.YAMLError:
-                    self.warnings.append(f'topic {topic}: offered_qos_profiles is not YAML')
-            old = self.topics.get(topic)
+                    self._note('qos', f'topic {ch.topic}: offered_qos_profiles is not YAML')
+            old = self.topics.get(ch.topic)
             count = counts.get(cid, 0) + (old.count if old else 0)
             if old is not None and old.type != type_name:
-                raise RunLogError(self.path, f'topic {topic} has two types: {old.type} and '
+                raise RunLogError(self.path, f'topic {ch.topic} has two types: {old.type} and '
                                              f'{type_name}')
-            self.topics[topic] = TopicInfo(topic, type_name, count, qos, meta)
-        self.message_count = len(self._index)
-        self.start_ns = self._index[0][0] if self._index else 0
-        self.end_ns = max((e[0] for e in self._index), default=0)
-        if (not self.truncated and self._statistics_count is not None
-                and self._statistics_count != self.message_count):
-            self.warnings.append(f'{self.path.name}: its statistics count '
-                                 f'{self._statistics_count} messages, the file holds '
-                                 f'{self.message_count}')
+            self.topics[ch.topic] = TopicInfo(ch.topic, type_name, count, qos,
+                                              dict(ch.metadata))
+        self.message_count = len(self._messages)
+        self.start_ns = self._messages[0].log_time if self._messages else 0
+        self.end_ns = max((m.log_time for m in self._messages), default=0)
+        d = self.damage
+        name = self.path.name
+        if d is not None:
+            self._note('damage', self._damage_warning(d, name))
+        stats = got.statistics
+        if d is None and stats is not None and stats.message_count != self.message_count:
+            self._note('statistics', f'{name}: its statistics count {stats.message_count} '
+                                     f'messages, the file holds {self.message_count}')
+        if self.reindexed is not None:
+            r = self.reindexed
+            self._note(
+                'reindexed', f'reindexed: {name} was cut off at {r.get("original_size", "?")} bytes and '
+                f'rebuilt by pc-robust reindex on {r.get("time", "?")}, with the '
+                f'{r.get("messages", "?")} messages of its {r.get("chunks", "?")} complete '
+                'chunks')
         if self.bag_metadata is not None:
             self._compare_bag_metadata(self.bag_metadata)
+
+    def _damage_warning(self, d: Damage, name: str) -> str:
+        n, k = self.message_count, d.chunks
+        hint = REINDEX_HINT.format(run=self.directory or self.path)
+        if d.kind == 'corrupt':
+            return (f'{name} is corrupt ({d.where}); read the {d.offset} bytes before the '
+                    f'damage: {n} messages from {k} complete chunks')
+        if d.where == 'before the first record':
+            return f'{name} is cut off before its first record; {hint}'
+        if d.where == 'closing magic':
+            return f'{name} is cut off in its closing magic; all {n} messages are there; {hint}'
+        what = {'no summary': 'with no summary', 'in the summary': 'in its summary'}.get(
+            d.where, '')
+        tail = {'zeros': f'; the last {d.size - d.offset} bytes are zeros',
+                'incomplete record': f'; the last {d.size - d.offset} bytes are an incomplete '
+                                     'record'}.get(d.where, '')
+        return (f'{name} is cut off{" " + what if what else ""}: recovered {n} messages from '
+                f'{k} complete chunks{tail}; {hint}')
 
     def _compare_bag_metadata(self, info: Mapping[str, Any]) -> None:
         try:
@@ -441,19 +512,25 @@ class RunReader:
                                                     int(t['message_count']))
                       for t in info.get('topics_with_message_count') or []}
         except (KeyError, TypeError, ValueError) as exc:
-            self.warnings.append(f'{METADATA_FILE}: malformed topics_with_message_count ({exc})')
+            self._note('bag_metadata', f'{METADATA_FILE}: malformed topics_with_message_count '
+                                       f'({exc})')
             return
         found = {t.name: (t.type, t.count) for t in self.topics.values()}
         if listed != found:
-            self.warnings.append(f'{METADATA_FILE} lists {listed}, the file holds {found}')
+            self._note('bag_metadata', f'{METADATA_FILE} lists {listed}, the file holds {found}')
+
+    def _note(self, kind: str, text: str) -> None:
+        self.notes.append(Note(kind, text))
+
+    @property
+    def warnings(self) -> list[str]:
+        """Return the texts of :attr:`notes`."""
+        return [n.text for n in self.notes]
 
     # -- reading messages -------------------------------------------------------------
-    def _payload(self, entry: tuple[int, ...]) -> memoryview:
-        return memoryview(self._buffers[entry[5]])[entry[6]:entry[7]]
-
-    def _selected(self, topics: Iterable[str] | None) -> list[tuple[int, ...]]:
+    def _selected(self, topics: Iterable[str] | str | None) -> list[RawMessage]:
         if topics is None:
-            return self._index
+            return self._messages
         if isinstance(topics, str):
             topics = [topics]
         wanted = set(topics)
@@ -461,8 +538,8 @@ class RunReader:
         if unknown:
             raise ValueError(f'no such topics in {self.path.name}: {sorted(unknown)} '
                              f'(it has {sorted(self.topics)})')
-        ids = {cid for cid, ch in self._channels.items() if ch[0] in wanted}
-        return [e for e in self._index if e[2] in ids]
+        ids = {cid for cid, ch in self._channels.items() if ch.topic in wanted}
+        return [m for m in self._messages if m.channel_id in ids]
 
     def messages(self, topics: Iterable[str] | str | None = None, *,
                  decode: bool = True) -> Iterator[RunMessage]:
@@ -482,19 +559,18 @@ class RunReader:
         RunLogError
             If a payload does not decode (naming the topic and log time).
         """
-        for entry in self._selected(topics):
-            topic, type_name = self._channels[entry[2]][0], self._types[entry[2]]
-            raw = self._payload(entry)
+        for m in self._selected(topics):
+            topic, type_name = self._channels[m.channel_id].topic, self._types[m.channel_id]
             decoder = DECODERS.get(type_name) if decode else None
             if decoder is None:
-                payload: Any = bytes(raw)
+                payload: Any = bytes(m.data)
             else:
                 try:
-                    payload = decoder(raw)
+                    payload = decoder(m.data)
                 except ValueError as exc:
-                    raise RunLogError(self.path, f'topic {topic} at log time {entry[0]} ns: '
+                    raise RunLogError(self.path, f'topic {topic} at log time {m.log_time} ns: '
                                                  f'{exc}') from None
-            yield RunMessage(topic, entry[0], entry[3], entry[4], type_name, payload)
+            yield RunMessage(topic, m.log_time, m.publish_time, m.sequence, type_name, payload)
 
     def series(self, topic: str, labels: Sequence[str] | None = None) -> TopicSeries:
         """Return all the messages of one topic, stacked (the fast path for arrays).
@@ -517,12 +593,13 @@ class RunReader:
             If a message does not decode, or its layout differs from the first one's
             (or from ``labels``).
         """
-        entries = self._selected([topic])
+        selected = self._selected([topic])
         type_name = self.topics[topic].type
-        log_t = np.fromiter((e[0] for e in entries), dtype=np.int64, count=len(entries))
-        pub_t = np.fromiter((e[3] for e in entries), dtype=np.int64, count=len(entries))
+        log_t = np.fromiter((m.log_time for m in selected), dtype=np.int64, count=len(selected))
+        pub_t = np.fromiter((m.publish_time for m in selected), dtype=np.int64,
+                            count=len(selected))
         if type_name == FLOAT64_MULTIARRAY:
-            values, lab = self._stack(topic, entries, labels)
+            values, lab = self._stack(topic, selected, labels)
             return TopicSeries(topic, type_name, log_t, pub_t, values, lab)
         if labels is not None:
             raise ValueError(f'labels apply to {FLOAT64_MULTIARRAY} topics; {topic} is '
@@ -532,40 +609,43 @@ class RunReader:
             return TopicSeries(topic, type_name, log_t, pub_t, np.array(items, dtype=float))
         return TopicSeries(topic, type_name, log_t, pub_t, items)
 
-    def _stack(self, topic: str, entries: list[tuple[int, ...]],
-               labels: Sequence[str] | None) -> tuple[FloatArray, tuple[str, ...] | None]:
+    def _stack(self, topic: str, selected: list[RawMessage], labels: Sequence[str] | None
+               ) -> tuple[FloatArray, tuple[str, ...] | None]:
         want = tuple(labels) if labels is not None else None
-        first: tuple[tuple[str, ...], tuple[int, ...]] | None = None
-        out: FloatArray | None = None
-        for i, e in enumerate(entries):
-            raw = self._payload(e)
-            try:
-                lab, shape, start, n = layout(raw)
-            except ValueError as exc:
-                raise RunLogError(self.path, f'topic {topic} at log time {e[0]} ns: {exc}'
-                                  ) from None
-            if first is None:
-                first = (lab, shape)
-                if want is not None and lab != want:
-                    raise RunLogError(self.path, f'topic {topic}: layout labels must be '
-                                                 f'{want}, got {lab}')
-                out = np.empty((len(entries), *shape))
-            elif (lab, shape) != first:
-                raise RunLogError(self.path, f'topic {topic} at log time {e[0]} ns: layout '
-                                             f'{lab} {shape} differs from the first '
-                                             f'message\'s {first[0]} {first[1]}')
-            assert out is not None
-            out[i] = np.frombuffer(raw, dtype='<f8', count=n, offset=start).reshape(shape)
-        if first is None:
+        if not selected:
             return np.empty((0,)), want
-        assert out is not None
-        return out, first[0]
+        first = selected[0]
+        try:
+            lab, shape, start, n = layout(first.data)
+        except ValueError as exc:
+            raise RunLogError(self.path, f'topic {topic} at log time {first.log_time} ns: {exc}'
+                              ) from None
+        if want is not None and lab != want:
+            raise RunLogError(self.path, f'topic {topic}: layout labels must be {want}, got {lab}')
+        # Every message of the series has the same layout, so the same bytes before its
+        # values: comparing them is an exact check, much cheaper than parsing each one.
+        head, size = first.data[:start], len(first.data)
+        out = np.empty((len(selected), *shape))
+        for i, m in enumerate(selected):
+            if len(m.data) != size or m.data[:start] != head:
+                try:
+                    other = layout(m.data)[:2]
+                except ValueError as exc:
+                    raise RunLogError(self.path, f'topic {topic} at log time {m.log_time} ns: '
+                                                 f'{exc}') from None
+                raise RunLogError(self.path, f'topic {topic} at log time {m.log_time} ns: '
+                                             f'layout {other[0]} {other[1]} differs from the '
+                                             f"first message's {lab} {shape}")
+            out[i] = np.frombuffer(m.data, dtype='<f8', count=n, offset=start).reshape(shape)
+        return out, lab
+
+    def raw_messages(self) -> list[RawMessage]:
+        """Return every message as read (channel id, times, sequence, CDR), in log-time order."""
+        return list(self._messages)
 
     def close(self) -> None:
-        """Release the file's bytes (the reader is unusable afterwards)."""
-        self._buf = b''
-        self._buffers = []
-        self._index = []
+        """Release the messages read (the reader is unusable afterwards)."""
+        self._messages = []
 
     def __enter__(self) -> RunReader:
         return self

@@ -42,6 +42,8 @@ SAMPLE_LABELS = ('samples', 'parameters')
 #: lists with policy names, not numbers.
 ROSBAG2_METADATA_VERSION = 9
 METADATA_FILE = 'metadata.yaml'
+#: The MCAP metadata record ``pc-robust reindex`` leaves in a run it rebuilt.
+REINDEX_RECORD = 'pc_robust_ros.reindex'
 ROS_DISTRO = 'jazzy'
 
 
@@ -234,5 +236,5 @@ QOS_PRESETS: dict[str, QosProfile] = {
 
 
 def qos_yaml(profile: QosProfile) -> str:
-    # The MCAP channel's offered_qos_profiles: the same list, as a YAML string.
+    """Return a channel's ``offered_qos_profiles`` metadata: the rosbag2 list, as YAML."""
     return yaml.safe_dump([profile.to_rosbag2()], sort_keys=False, default_flow_style=False)

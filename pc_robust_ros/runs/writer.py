@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .bag import BagTopic, bag_metadata, fsync_directory, write_metadata_yaml
 from .cdr import encode_float64, encode_matrix, encode_string
 from .errors import RunLogError
 from .metadata import check_metadata
@@ -259,11 +260,7 @@ class RunWriter:
         os.fsync(self._fd)
         if directory:
             # The new file's directory entry must reach the disk too.
-            dfd = os.open(self.path, os.O_RDONLY)
-            try:
-                os.fsync(dfd)
-            finally:
-                os.close(dfd)
+            fsync_directory(self.path)
 
     # -- topics and messages ------------------------------------------------------------
     @property
@@ -517,58 +514,17 @@ class RunWriter:
     def bag_metadata(self) -> dict[str, Any]:
         """Return the run's rosbag2 ``BagMetadata`` (version 9) as written at close."""
         start = self._start_ns or 0
-        duration = (self._end_ns - start) if self._end_ns is not None else 0
-        name = self.mcap_path.name
-        return {
-            'version': ROSBAG2_METADATA_VERSION,
-            'storage_identifier': 'mcap',
-            'duration': {'nanoseconds': duration},
-            'starting_time': {'nanoseconds_since_epoch': start},
-            'message_count': self._count,
-            'topics_with_message_count': [{
-                'topic_metadata': {
-                    'name': t.name,
-                    'type': t.type.name,
-                    'serialization_format': 'cdr',
-                    'offered_qos_profiles': [t.qos.to_rosbag2()],
-                    'type_description_hash': t.type.type_hash,
-                },
-                'message_count': t.count,
-            } for t in self._topics.values()],
-            'compression_format': '',
-            'compression_mode': '',
-            'relative_file_paths': [name],
-            'files': [{
-                'path': name,
-                'starting_time': {'nanoseconds_since_epoch': start},
-                'duration': {'nanoseconds': duration},
-                'message_count': self._count,
-            }],
-            'custom_data': dict(self._custom),
-            'ros_distro': ROS_DISTRO,
-        }
+        end = self._end_ns if self._end_ns is not None else start
+        topics = [BagTopic(t.name, t.type.name, (t.qos.to_rosbag2(),), t.type.type_hash, t.count)
+                  for t in self._topics.values()]
+        return bag_metadata(self.mcap_path.name, topics, start, end, self._custom)
 
     def _write_metadata_yaml(self, info: dict[str, Any]) -> None:
-        text = yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False,
-                              default_flow_style=False)
-        final = self.path / METADATA_FILE
-        tmp = self.path / f'.{METADATA_FILE}.tmp'
         try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-            try:
-                _write_all(fd, text.encode())
-                os.fsync(fd)
-            finally:
-                os.close(fd)
-            # Atomic: a reader sees no metadata.yaml or the whole one.
-            os.replace(tmp, final)
-            dfd = os.open(self.path, os.O_RDONLY)
-            try:
-                os.fsync(dfd)
-            finally:
-                os.close(dfd)
+            write_metadata_yaml(self.path, info)
         except OSError as exc:
-            raise self._fail(exc, 'error writing metadata.yaml', final) from None
+            raise self._fail(exc, 'error writing metadata.yaml', self.path / METADATA_FILE
+                             ) from None
 
 
 def _check_time(value: Any, name: str) -> int:
