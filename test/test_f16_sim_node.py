@@ -9,11 +9,13 @@ import numpy as np
 import pytest
 import rclpy
 import yaml
+from mcap.reader import make_reader
 from rosutil import running, spin_until, trigger, wait_until
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from pc_robust_ros.nodes.messages import LATCHED, msg_to_matrix
 from pc_robust_ros.runs import RunReader
+from pc_robust_ros.runs.reindex import reindex
 
 pytestmark = pytest.mark.ros
 
@@ -200,10 +202,44 @@ def test_sigterm_finishes_the_file_and_sigkill_is_recovered(ros, f16_yaml, tmp_p
         else:
             assert rc == -signal.SIGKILL
             assert r.truncated and any('cut off' in w for w in r.warnings)
+            assert any(f'pc-robust reindex {run_dir}' in w for w in r.warnings)
             assert 100 < n < 2000
             states = r.series('/f16_sim/states').values
             assert states.shape == (n, 200, 5) and np.all(np.isfinite(states))
+            # Reindexed, every reader opens it, with every recoverable message.
+            recoverable = complete_chunk_messages(next(run_dir.glob('*.mcap')))
+            assert r.message_count == recoverable
+            result = reindex(run_dir)
+            assert result.action == 'rebuilt' and result.messages == recoverable
+            with open(next(run_dir.glob('*.mcap')), 'rb') as f:
+                assert sum(1 for _ in make_reader(f).iter_messages()) == recoverable
+            again = RunReader(run_dir)
+            assert not again.truncated and again.message_count == recoverable
+            assert again.topics['/f16_sim/states'].count == n
+            assert [w.split(':')[0] for w in again.warnings] == ['reindexed']
+            from rosbags.rosbag2 import Reader
+
+            with Reader(run_dir) as bag:
+                assert bag.message_count == recoverable
+                assert sum(1 for _ in bag.messages()) == recoverable
     node.destroy_node()
+
+
+def complete_chunk_messages(path):
+    """Count the messages of the chunks whose CRC holds, with mcap's own stream reader."""
+    from mcap.exceptions import McapError
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    count = 0
+    with open(path, 'rb') as f:
+        try:
+            for record in StreamReader(f, emit_chunks=True).records:
+                if type(record).__name__ == 'Chunk':
+                    count += sum(type(r).__name__ == 'Message'
+                                 for r in breakup_chunk(record, validate_crc=True))
+        except (McapError, ValueError, EOFError):
+            pass
+    return count
 
 
 def test_unwritable_log_dir_keeps_simulating(ros, f16_yaml, tmp_path):

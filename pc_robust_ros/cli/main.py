@@ -14,7 +14,7 @@ from types import ModuleType
 from pc_robust_ros import __version__
 from pc_robust_ros.core import PcRobustError
 
-from . import compare, demo, design, figure, model, replay
+from . import compare, demo, design, figure, model, reindex, replay
 from .common import EXIT_BAD_INPUT, Parser
 
 __all__ = ['main', 'build_parser']
@@ -65,6 +65,11 @@ def build_parser() -> argparse.ArgumentParser:
                        description=_first_line(replay).rstrip('.') + '.')
     replay.add_arguments(p)
     p.set_defaults(func=replay.run)
+
+    p = sub.add_parser('reindex', help='make a run cut off by a crash a complete rosbag2 run',
+                       description=_first_line(reindex))
+    reindex.add_arguments(p)
+    p.set_defaults(func=reindex.run)
 
     p = sub.add_parser('demo', help='run the main job on the embedded F-16 default',
                        description=demo.run.__doc__)
