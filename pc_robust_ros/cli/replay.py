@@ -1,9 +1,12 @@
 """``pc-robust replay``: republish a logged run into ROS 2, for machines without rosbag2.
 
 Messages go out on their original topic names, as the recorded CDR bytes, with
-their original relative timing scaled by ``--rate``, and with the QoS they were
-recorded with: latched topics (transient_local) stay latched. On a full ROS
-install ``ros2 bag play RUN`` plays the same directory.
+their original relative timing scaled by ``--rate``, and with the reliability and
+durability they were recorded with: latched topics (transient_local) stay latched.
+A reliable subscriber with enough history that has matched when the replay starts
+receives every message, in order, at any rate (flow control: see
+:mod:`pc_robust_ros.nodes.replay`). On a full ROS install ``ros2 bag play RUN``
+plays the same directory.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from pc_robust_ros.nodes.replay import WINDOW_BYTES
 from pc_robust_ros.runs import RunReader
 
 __all__ = ['add_arguments', 'run']
@@ -32,6 +36,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='SECONDS',
                    help='before starting, wait up to SECONDS until every replayed topic has '
                         'a subscriber (default 0: do not wait)')
+    p.add_argument('--ack-timeout', type=float, default=10.0, metavar='SECONDS',
+                   help='how long a reliable subscriber may take to acknowledge the messages '
+                        f'in flight (at most {WINDOW_BYTES // 2**20} MB per topic) before the '
+                        'replay stops waiting for it (default 10)')
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,8 +52,6 @@ def run(args: argparse.Namespace) -> int:
     RunLogError
         If the run cannot be read.
     """
-    from pc_robust_ros.nodes.replay import replay
-
     if args.rate < 0:
         raise ValueError(f'--rate must be >= 0, got {args.rate}')
     reader = RunReader(args.run)
@@ -63,6 +69,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError('the run holds no messages to replay')
     print(f'replaying {len(messages)} messages on {len(topics)} topics from {reader.path} '
           f'at rate {args.rate:g}', file=sys.stderr)
-    replay(messages, topics, rate=args.rate, loop=args.loop, delay=args.delay,
-           wait_for_subscribers=args.wait_for_subscribers)
+    from pc_robust_ros.nodes.replay import replay
+
+    sent = replay(messages, topics, rate=args.rate, loop=args.loop, delay=args.delay,
+                  wait_for_subscribers=args.wait_for_subscribers, ack_timeout=args.ack_timeout)
+    print(f'replayed {sum(sent.values())} messages', file=sys.stderr)
     return 0
