@@ -73,7 +73,7 @@ def main():
 
         log_s, w = best_of(once)
         size = os.path.getsize(w.mcap_path)
-        read_s, series = best_of(lambda: RunReader(w.path).series('/sim/states', STATE_LABELS))
+        series = RunReader(w.path).series('/sim/states', STATE_LABELS)  # speed: bench_runs
         round_trip = bool(np.array_equal(series.values, res.x))
 
     out = {
@@ -95,8 +95,6 @@ def main():
         'log_MB_per_s': round(size / log_s / 1e6, 1),
         'log_target_MB_per_s': LOG_TARGET,
         'log_meets_target': size / log_s / 1e6 >= LOG_TARGET,
-        'read_s': round(read_s, 6),
-        'read_MB_per_s': round(size / read_s / 1e6, 1),
         'round_trip_exact': round_trip,
         'diverged_plants': int(res.diverged.sum()),
         'stable_plants': int(res.stable.sum()),
