@@ -32,14 +32,19 @@ def test_f16_model(f16):
         references()['f16']['open_loop_max_real_eig']['value'], abs=1e-6)
 
 
-def test_node_sections_merge_over_the_wildcard(f16_yaml):
-    pc = read_parameters(f16_yaml, 'pc_synthesis')
-    mc = read_parameters(f16_yaml, 'mc_synthesis')
+def test_node_sections_merge_over_the_wildcard(f16_yaml, nodes_yaml):
+    files = [f16_yaml, nodes_yaml]
+    pc = read_parameters(files, 'pc_synthesis')
+    mc = read_parameters(files, 'mc_synthesis')
     assert pc['method'] == 'pc' and pc['order'] == 5
     assert mc['method'] == 'mc' and mc['samples'] == 200 and mc['seed'] == 0
     assert pc['model.A'] == mc['model.A']
-    with pytest.raises(ConfigError, match="no section for node 'nobody'"):
-        read_parameters(f16_yaml, 'nobody')
+    # /**/mc_synthesis: the same settings in any namespace, none at another node.
+    assert read_parameters(files, '/robot1/mc_synthesis') == mc
+    nobody = read_parameters(files, 'nobody')
+    assert 'method' not in nobody and nobody['model.A'] == pc['model.A']
+    # The model file holds the model alone.
+    assert all(k.startswith('model.') for k in read_parameters(f16_yaml, 'pc_synthesis'))
 
 
 def test_installed_default_is_the_repository_file(f16_yaml):

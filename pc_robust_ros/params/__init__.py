@@ -5,9 +5,18 @@ launch files, the ``pc-robust`` command line and the tests all read the same
 files, with the same types and the same validation.
 """
 
-from .model_params import MODEL_KEYS, load_model, model_from_parameters, model_parameters
-from .ros_yaml import WILDCARD, ConfigError, read_parameters
+from .model_params import (
+    MODEL_KEYS,
+    load_model,
+    model_file_parameters,
+    model_from_parameters,
+    model_parameters,
+    resolved_model_parameters,
+)
+from .ros_yaml import ROS_OWN, WILDCARD, ConfigError, is_ros_own, read_parameters, read_sections
 from .settings import (
+    MODEL_FILE_SETTING,
+    NODE_ONLY,
     SIM_SETTINGS,
     SYNTHESIS_SETTINGS,
     Setting,
@@ -15,11 +24,13 @@ from .settings import (
     design_arguments,
     resolve_settings,
 )
-from .share import PACKAGE, default_params_file
+from .share import PACKAGE, default_params_file, default_settings_file, package_config
 
 __all__ = [
-    'ConfigError', 'WILDCARD', 'read_parameters', 'MODEL_KEYS', 'model_parameters',
-    'model_from_parameters', 'load_model', 'PACKAGE', 'default_params_file', 'Setting',
+    'ConfigError', 'WILDCARD', 'ROS_OWN', 'is_ros_own', 'read_parameters', 'read_sections',
+    'MODEL_KEYS', 'model_parameters', 'model_from_parameters', 'model_file_parameters',
+    'resolved_model_parameters', 'load_model', 'PACKAGE', 'default_params_file',
+    'default_settings_file', 'package_config', 'Setting', 'MODEL_FILE_SETTING', 'NODE_ONLY',
     'SYNTHESIS_SETTINGS', 'SIM_SETTINGS', 'check_setting', 'resolve_settings',
     'design_arguments',
 ]

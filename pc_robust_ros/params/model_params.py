@@ -38,7 +38,8 @@ from pc_robust_ros.core.model import RandomParameter, UncertainModel, check_shap
 from .ros_yaml import ConfigError, read_parameters
 from .share import default_params_file
 
-__all__ = ['MODEL_KEYS', 'model_parameters', 'model_from_parameters', 'load_model']
+__all__ = ['MODEL_KEYS', 'REQUIRED_MODEL_KEYS', 'model_parameters', 'model_from_parameters',
+           'model_file_parameters', 'resolved_model_parameters', 'load_model']
 
 
 #: The model keys, with the ROS type each takes and what it means.
@@ -57,7 +58,8 @@ MODEL_KEYS: dict[str, tuple[str, str]] = {
     'model.R': ('double_array', 'input weight, m*m, row-major, symmetric positive definite'),
     'model.description': ('string', 'free text (optional)'),
 }
-_REQUIRED = [k for k in MODEL_KEYS if k != 'model.description']
+#: Every model key but the optional description.
+REQUIRED_MODEL_KEYS = tuple(k for k in MODEL_KEYS if k != 'model.description')
 
 
 def model_parameters(params: Mapping[str, Any]) -> dict[str, Any]:
@@ -107,7 +109,7 @@ def model_from_parameters(params: Mapping[str, Any]) -> UncertainModel:
     if unknown:
         raise ConfigError(f'unknown model key {unknown[0]!r}; known keys: '
                           f'{", ".join(MODEL_KEYS)}')
-    missing = [k for k in _REQUIRED if k not in mp]
+    missing = [k for k in REQUIRED_MODEL_KEYS if k not in mp]
     if missing:
         raise ConfigError(f'missing model key {missing[0]!r}')
     states = _strings(mp, 'model.states')
@@ -154,6 +156,47 @@ def model_from_parameters(params: Mapping[str, Any]) -> UncertainModel:
         raise ConfigError(str(exc)) from None
 
 
+def model_file_parameters(path: str | Path, node: str | None = None) -> dict[str, Any]:
+    """Return the ``model.*`` parameters of a model file, checked: a whole, valid model.
+
+    Parameters
+    ----------
+    path
+        The model file (its ``/**`` section, and the node's section when ``node``).
+    node
+        The node that loads it (a fully qualified name), or None.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and the field: unreadable, no model in it, or a bad entry.
+    """
+    try:
+        model = model_parameters(read_parameters(path, node))
+    except ConfigError as exc:
+        raise ConfigError(f'model_file {path}: {exc}') from None
+    if not model:
+        raise ConfigError(f'model_file {path}: holds no model.* parameters')
+    try:
+        model_from_parameters(model)
+    except ConfigError as exc:
+        raise ConfigError(f'model_file {path}: {exc}') from None
+    return model
+
+
+def resolved_model_parameters(params: Mapping[str, Any], node: str | None = None
+                              ) -> dict[str, Any]:
+    """Return the model keys of a parameter set: those of its ``model_file`` if it names one."""
+    path = params.get('model_file')
+    if isinstance(path, str) and path:
+        return model_file_parameters(path, node)
+    return model_parameters(params)
+
+
 def load_model(path: str | Path | None = None, node: str | None = None) -> UncertainModel:
-    """Load the model of a parameter file (the F-16 default when ``path`` is None)."""
-    return model_from_parameters(read_parameters(path or default_params_file(), node))
+    """Load the model of a parameter file (the F-16 default when ``path`` is None).
+
+    A ``model_file`` parameter in the file is followed, as the nodes follow it.
+    """
+    params = read_parameters(path or default_params_file(), node)
+    return model_from_parameters(resolved_model_parameters(params, node))

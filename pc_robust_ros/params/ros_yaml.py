@@ -1,14 +1,26 @@
 """ROS 2 parameter YAML, read as a node reads it: sections, flat dotted names, ROS types.
 
-A parameter file maps node names (or the wildcard ``/**``) to a ``ros__parameters:``
-map. Nested maps become dotted names (``model.uncertainty.names``); values follow
-ROS typing rules: lists are homogeneous (all strings, all doubles, ...), a plain
-``1e2`` is a double, quoted scalars are strings.
+A parameter file maps node keys to a ``ros__parameters:`` map. Nested maps become
+dotted names (``model.uncertainty.names``); values follow ROS typing rules: lists
+are homogeneous (all strings, all doubles, ...), a plain ``1e2`` is a double, quoted
+scalars are strings.
+
+Node keys are matched as rcl matches them: a key is a fully qualified node name
+(``pc_synthesis`` means ``/pc_synthesis``, a node in the root namespace) in which
+``*`` stands for one name token and ``**`` for any number, so ``/**`` is every node
+and ``/**/mc_synthesis`` a node named ``mc_synthesis`` in any namespace. Sections
+made of wildcards only apply first; sections that name the node override them,
+whatever their order (ROS behaviour: they also outrank ``-p`` overrides). A
+``ros2 param dump`` file (``/pc_synthesis:`` or ``pc_synthesis:``) is a parameter
+file like any other; the parameters that belong to rclpy itself
+(:data:`ROS_OWN`, ``qos_overrides.*``) are dropped.
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -16,13 +28,21 @@ import yaml
 
 from pc_robust_ros.core.errors import PcRobustError
 
-__all__ = ['ConfigError', 'WILDCARD', 'read_parameters']
+__all__ = ['ConfigError', 'WILDCARD', 'ROS_OWN', 'Section', 'read_sections', 'read_parameters',
+           'node_key_matches', 'applies', 'is_ros_own', 'parse_ros_scalar']
 
 WILDCARD = '/**'
+#: Parameters every rclpy node has: they belong to rclpy, not to a node's settings.
+ROS_OWN = frozenset({'use_sim_time', 'start_type_description_service'})
 
 
 class ConfigError(PcRobustError, ValueError):
     """A model file or parameter set that is malformed; the message names the key."""
+
+
+def is_ros_own(name: str) -> bool:
+    """Return True for a parameter that rclpy declares itself (``use_sim_time``, ...)."""
+    return name in ROS_OWN or name.startswith('qos_overrides.')
 
 
 class _RosLoader(yaml.SafeLoader):
@@ -75,27 +95,59 @@ def _flatten(prefix: str, tree: Any, out: dict[str, Any]) -> None:
     out[prefix] = tree
 
 
-def read_parameters(path: str | Path, node: str | None = None) -> dict[str, Any]:
-    """Read a ROS parameter file and return the flat parameters a node would get.
+def _tokens(name: str) -> list[str]:
+    return [t for t in name.split('/') if t]
 
-    Parameters
-    ----------
-    path
-        The YAML file.
-    node
-        Node name whose section is merged over the wildcard ``/**`` section;
-        None returns the wildcard section alone.
 
-    Returns
-    -------
-    dict
-        Dotted parameter names to values.
+def _match(pattern: list[str], name: list[str]) -> bool:
+    if not pattern:
+        return not name
+    head, rest = pattern[0], pattern[1:]
+    if head == '**':
+        return any(_match(rest, name[i:]) for i in range(len(name) + 1))
+    if not name:
+        return False
+    return (head == '*' or head == name[0]) and _match(rest, name[1:])
+
+
+def node_key_matches(key: str, node: str) -> bool:
+    """Return True when a parameter-file node key applies to the node ``node``.
+
+    ``node`` is a fully qualified name (``/robot1/mc_synthesis``); a name without a
+    leading slash is in the root namespace, for the key as for the node.
+
+    Examples
+    --------
+    >>> node_key_matches('/**/mc_synthesis', '/robot1/mc_synthesis')
+    True
+    >>> node_key_matches('mc_synthesis', '/robot1/mc_synthesis')
+    False
+    """
+    return _match(_tokens(key), _tokens(node))
+
+
+@dataclass(frozen=True)
+class Section:
+    """One node section of a parameter file: its key and its flat parameters."""
+
+    path: Path
+    key: str
+    parameters: dict[str, Any]
+
+    @property
+    def wildcard(self) -> bool:
+        """Return True when the key names no node (``/**``, ``/*``, ``/**/*``)."""
+        return all(t in ('*', '**') for t in _tokens(self.key))
+
+
+def read_sections(path: str | Path) -> list[Section]:
+    """Return the node sections of a ROS parameter file, in file order.
 
     Raises
     ------
     ConfigError
-        If the file is not valid ROS parameter YAML, or the node section is
-        named but absent.
+        If the file cannot be read or is not valid ROS parameter YAML (naming the
+        file and the section or key).
     """
     path = Path(path)
     try:
@@ -106,7 +158,7 @@ def read_parameters(path: str | Path, node: str | None = None) -> dict[str, Any]
         raise ConfigError(f'{path}: not valid YAML: {exc}') from None
     if not isinstance(doc, dict):
         raise ConfigError(f'{path}: expected node sections such as "/**:" at the top level')
-    sections: dict[str, dict[str, Any]] = {}
+    sections = []
     for name, body in doc.items():
         if not isinstance(body, dict) or 'ros__parameters' not in body:
             raise ConfigError(f'{path}: section {name!r} needs a "ros__parameters:" map')
@@ -120,13 +172,75 @@ def read_parameters(path: str | Path, node: str | None = None) -> dict[str, Any]
         if not isinstance(params, dict):
             raise ConfigError(f'{path}: {name}.ros__parameters must be a map')
         _flatten('', params, flat)
-        sections[str(name)] = flat
-    merged = dict(sections.get(WILDCARD, {}))
+        sections.append(Section(path, str(name),
+                                {k: v for k, v in flat.items() if not is_ros_own(k)}))
+    return sections
+
+
+def _fqn(node: str) -> str:
+    return node if node.startswith('/') else '/' + node
+
+
+def read_parameters(paths: str | Path | Sequence[str | Path], node: str | None = None, *,
+                    any_namespace: bool = False) -> dict[str, Any]:
+    """Read ROS parameter files and return the flat parameters a node would get.
+
+    Parameters
+    ----------
+    paths
+        One file or several, applied in order.
+    node
+        The node: a fully qualified name (``/robot1/mc_synthesis``) or a name
+        (``mc_synthesis``: a root-namespace node, or with ``any_namespace`` a node of
+        that name in any namespace). None reads the wildcard sections alone.
+    any_namespace
+        Match ``node`` in every namespace (the command line's ``--node NAME``).
+
+    Returns
+    -------
+    dict
+        Dotted parameter names to values: the wildcard sections of every file, then
+        the sections that name the node (ROS precedence), rclpy's own parameters left out.
+
+    Raises
+    ------
+    ConfigError
+        If a file is not valid ROS parameter YAML.
+    """
+    sections = _sections(paths)
+    merged: dict[str, Any] = {}
+    for s in sections:
+        if s.wildcard and (node is None or applies(s.key, node, any_namespace)):
+            merged.update(s.parameters)
     if node is not None:
-        keys = [k for k in sections if k.lstrip('/').split('/')[-1] == node and k != WILDCARD]
-        if not keys and node not in ('', WILDCARD):
-            available = ', '.join(k for k in sections if k != WILDCARD) or 'none'
-            raise ConfigError(f'{path}: no section for node {node!r} (sections: {available})')
-        for k in keys:
-            merged.update(sections[k])
+        for s in sections:
+            if not s.wildcard and applies(s.key, node, any_namespace):
+                merged.update(s.parameters)
     return merged
+
+
+def _sections(paths: str | Path | Sequence[str | Path]) -> list[Section]:
+    files = [paths] if isinstance(paths, (str, Path)) else list(paths)
+    return [s for f in files for s in read_sections(f)]
+
+
+def applies(key: str, node: str, any_namespace: bool = True) -> bool:
+    """Return True when a section key applies to ``node`` (see :func:`read_parameters`)."""
+    if any_namespace and '/' not in node:
+        # A node of that name in some namespace: the key's last token names it.
+        tokens = _tokens(key)
+        return bool(tokens) and tokens[-1] in (node, '*', '**')
+    return node_key_matches(key, _fqn(node))
+
+
+def parse_ros_scalar(text: str) -> Any:
+    """Return a string typed as a plain ROS YAML scalar would be (``'1e-06'`` -> 1e-06).
+
+    ROS tools that go through PyYAML (``ros2 param set``, ``ros2 param load``) send
+    ``1e-06`` as a string; rcl reads the same text as a double.
+    """
+    try:
+        value = yaml.load(text, Loader=_RosLoader)  # noqa: S506 - safe subclass
+    except yaml.YAMLError:
+        return text
+    return value if isinstance(value, (bool, int, float)) else text

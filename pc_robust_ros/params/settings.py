@@ -15,8 +15,10 @@ from typing import Any
 
 from pc_robust_ros.core.names import Formulation, Method, Objective, Truncation
 
-__all__ = ['Setting', 'SYNTHESIS_SETTINGS', 'SIM_SETTINGS', 'check_setting', 'resolve_settings',
-           'design_arguments']
+from .ros_yaml import parse_ros_scalar
+
+__all__ = ['Setting', 'MODEL_FILE_SETTING', 'SYNTHESIS_SETTINGS', 'SIM_SETTINGS',
+           'NODE_ONLY', 'check_setting', 'resolve_settings', 'design_arguments']
 
 
 @dataclass(frozen=True)
@@ -54,11 +56,16 @@ class Setting:
     def check(self, value: Any) -> Any:
         """Return ``value`` converted to this setting's type, or raise ValueError.
 
-        A setting whose default is None is optional: None or ``''`` leave it unset.
+        A setting whose default is None is optional: None or ``''`` leave it unset. A
+        string for a number or a bool is read as a plain ROS YAML scalar would be
+        (``'1e-06'`` is a double): tools that go through PyYAML, such as ``ros2 param
+        load`` and ``ros2 param set``, send such values as strings.
         """
         t, name = self.type, self.name
         if self.default is None and (value is None or value == ''):
             return None
+        if isinstance(value, str) and t in ('bool', 'integer', 'double'):
+            value = parse_ros_scalar(value)
         if t == 'bool':
             if not isinstance(value, bool):
                 raise ValueError(f'{name} must be true or false, got {value!r}')
@@ -100,8 +107,16 @@ class Setting:
         return value
 
 
+#: A model file to load whole: its model replaces the ``model.*`` parameters, which then
+#: show it. Both nodes have it; the command line reads it from a file too.
+MODEL_FILE_SETTING = Setting(
+    'model_file', 'string', '',
+    "a model file (ROS parameter YAML) whose model replaces the model.* parameters, in one "
+    "step and of any size ('': use the model.* parameters)")
+
 #: Settings of the synthesis node (and of ``pc-robust synthesize``).
 SYNTHESIS_SETTINGS: tuple[Setting, ...] = (
+    MODEL_FILE_SETTING,
     Setting('method', 'string', 'pc',
             'design method: pc (polynomial chaos), mc (Monte-Carlo samples), '
             'worst_case (vertices of the support box)',
@@ -169,9 +184,11 @@ def resolve_settings(table: Sequence[Setting], params: Mapping[str, Any],
 
 #: Settings of the simulator node ``f16_sim`` (it reads the model keys as well).
 SIM_SETTINGS: tuple[Setting, ...] = (
-    Setting('gain_topics', 'string_array', ['/pc_synthesis/gain', '/mc_synthesis/gain'],
-            'gain topics to follow (std_msgs/Float64MultiArray, rows x cols); each new gain '
-            'starts a run for that design'),
+    MODEL_FILE_SETTING,
+    Setting('gain_topics', 'string_array',
+            ['pc_synthesis/gain', 'mc_synthesis/gain', 'wc_synthesis/gain'],
+            'gain topics to follow (std_msgs/Float64MultiArray, rows x cols), relative to the '
+            "node's namespace unless absolute; each new gain starts a run for that design"),
     Setting('samples', 'integer', 1000, 'number of sample plants S_sim, drawn once and shared '
             'by every design (common random numbers)', low=1, high=1_000_000),
     Setting('seed', 'integer', 0, 'seed of the plant samples and random initial states',
@@ -189,20 +206,22 @@ SIM_SETTINGS: tuple[Setting, ...] = (
     Setting('publish_rate', 'double', 0.0,
             'steps published per wall-clock second (0: use real_time_factor)', low=0.0,
             high=1e6),
-    Setting('real_time_factor', 'double', 0.0,
-            'simulated seconds per wall-clock second (0: as fast as possible)', low=0.0,
-            high=1e6),
+    Setting('real_time_factor', 'double', 1.0,
+            'simulated seconds per wall-clock second (1: real time, which ros2 topic hz and '
+            'echo can follow; 0: as fast as possible)', low=0.0, high=1e6),
     Setting('divergence', 'double', 1e6, 'a plant diverges when |x| exceeds this multiple '
             'of |x0|', low=1.0 + 1e-12, high=1e300),
     Setting('log_dir', 'string', 'runs', 'directory of the MCAP run logs ("" disables logging)'),
 )
 
 
+#: Synthesis settings that are not arguments of ``synthesize``.
+NODE_ONLY = frozenset({'method', 'synthesize_on_start', 'model_file'})
+
+
 def design_arguments(settings: Mapping[str, Any]) -> dict[str, Any]:
     """Return the keyword arguments of ``synthesize`` from resolved synthesis settings.
 
-    Every synthesis setting but ``method`` (positional) and ``synthesize_on_start``
-    (the node's own).
+    Every synthesis setting but :data:`NODE_ONLY` (``method`` is positional).
     """
-    return {s.name: settings[s.name] for s in SYNTHESIS_SETTINGS
-            if s.name not in ('method', 'synthesize_on_start')}
+    return {s.name: settings[s.name] for s in SYNTHESIS_SETTINGS if s.name not in NODE_ONLY}
