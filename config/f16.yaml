@@ -2,9 +2,10 @@
 # States x = [V, alpha, q, theta, T], inputs u = [delta_e, delta_th].
 # The damping terms A[0,2] and A[1,2] are uncertain by +-40%: (1 + 0.4 d), d ~ U[-1, 1].
 #
-# The model sits in the wildcard section, so every node that loads this file
-# (pc_synthesis, mc_synthesis, wc_synthesis, f16_sim) and the pc-robust CLI see
-# the same model. Each node's own settings follow under its name.
+# The model alone, in the wildcard section: every node that loads this file
+# (pc_synthesis, mc_synthesis, wc_synthesis, f16_sim, in any namespace) and the
+# pc-robust CLI see the same model. The nodes' own settings are in nodes.yaml;
+# a model of your own replaces this file and keeps them.
 /**:
   ros__parameters:
     model:
@@ -31,36 +32,3 @@
           0.0,    0.0,   0.0,    0.0, 1.0e-3]
       R: [1.0e2, 0.0,
           0.0,   5.0e-3]
-
-# Polynomial-chaos design (Theorem 3), order 5.
-pc_synthesis:
-  ros__parameters:
-    method: pc
-    order: 5
-
-# Monte-Carlo benchmark design: the same LMI at 200 sampled plants.
-mc_synthesis:
-  ros__parameters:
-    method: mc
-    samples: 200
-    seed: 0
-
-# Worst-case (vertex) design: the LMI at d = -1 and d = +1, which holds on the
-# whole support box; PC and MC converge to it as their nodes reach the ends.
-wc_synthesis:
-  ros__parameters:
-    method: worst_case
-
-# Sample-plant simulator: every gain above is run on the same 1000 plants drawn
-# from the model's density, from random initial states x0 ~ N(0, I), so that the
-# mean cost estimates E[tr P_Δ(K)] (the bound Theorem 3 minimises through tr P).
-f16_sim:
-  ros__parameters:
-    gain_topics: ['/pc_synthesis/gain', '/mc_synthesis/gain', '/wc_synthesis/gain']
-    samples: 1000
-    seed: 0
-    x0_mode: random
-    dt: 0.05
-    duration: 30.0
-    real_time_factor: 0.0
-    log_dir: runs

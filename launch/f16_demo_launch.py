@@ -2,9 +2,14 @@
 
 Starts pc_synthesis (PC, order 5), mc_synthesis (MC, S = 200) and wc_synthesis
 (worst case) with synthesize_on_start, and f16_sim, which logs one run per gain
-under runs/; after `compare_after` seconds it runs `pc-robust compare` on the
-newest runs. Usage:
-    ros2 launch pc_robust_ros f16_demo_launch.py [params_file:=FILE] [runs:=DIR]
+under runs:=DIR; after compare_after seconds it runs `pc-robust compare` on the
+newest runs there. Usage:
+    ros2 launch pc_robust_ros f16_demo_launch.py [model_file:=FILE] [settings_file:=FILE]
+        [runs:=DIR] [real_time_factor:=R] [compare_after:=SECONDS]
+
+The launch values (log_dir, real_time_factor, synthesize_on_start) reach the nodes
+because the settings file leaves them out: a node section of a parameter file
+outranks what launch passes (ROS precedence). params_file:=FILE is model_file:=FILE.
 """
 
 import os
@@ -21,24 +26,33 @@ DESIGNS = ('pc_synthesis', 'mc_synthesis', 'wc_synthesis')
 
 
 def generate_launch_description():
-    default = os.path.join(get_package_share_directory(PACKAGE), 'config', 'f16.yaml')
-    params = LaunchConfiguration('params_file')
+    config = os.path.join(get_package_share_directory(PACKAGE), 'config')
+    files = [LaunchConfiguration('model_file'), LaunchConfiguration('settings_file')]
     runs = LaunchConfiguration('runs')
     designs = [
         Node(package=PACKAGE, executable='synthesis_node', name=name,
-             parameters=[params, {'synthesize_on_start': True}], output='screen')
+             parameters=[*files, {'synthesize_on_start': True}], output='screen')
         for name in DESIGNS
     ]
     sim = Node(package=PACKAGE, executable='f16_sim_node', name='f16_sim',
-               parameters=[params, {'log_dir': runs}], output='screen')
+               parameters=[*files, {'log_dir': runs,
+                                    'real_time_factor': LaunchConfiguration('real_time_factor')}],
+               output='screen')
     compare = TimerAction(period=LaunchConfiguration('compare_after'), actions=[
         ExecuteProcess(cmd=['pc-robust', 'compare', '--latest', str(len(DESIGNS)), runs],
                        output='screen')])
     return LaunchDescription([
-        DeclareLaunchArgument('params_file', default_value=default,
-                              description='ROS parameter file with the model and node settings'),
+        DeclareLaunchArgument('params_file', default_value=os.path.join(config, 'f16.yaml'),
+                              description='the model file (an older name of model_file)'),
+        DeclareLaunchArgument('model_file', default_value=LaunchConfiguration('params_file'),
+                              description='ROS parameter file with the model (a /** section)'),
+        DeclareLaunchArgument('settings_file', default_value=os.path.join(config, 'nodes.yaml'),
+                              description='the nodes\' settings, loaded after the model'),
         DeclareLaunchArgument('runs', default_value='runs',
                               description='directory of the run logs'),
+        DeclareLaunchArgument('real_time_factor', default_value='0.0',
+                              description='simulated seconds per wall-clock second (0: as fast '
+                                          'as possible)'),
         DeclareLaunchArgument('compare_after', default_value='30.0',
                               description='seconds before the comparison runs'),
         sim, *designs, compare,

@@ -28,6 +28,12 @@ def f16_yaml() -> Path:
 
 
 @pytest.fixture(scope='session')
+def nodes_yaml() -> Path:
+    """The repository's node settings (method, order, ... of the package's nodes)."""
+    return REPO / 'config' / 'nodes.yaml'
+
+
+@pytest.fixture(scope='session')
 def f16(f16_yaml):
     """The F-16 model of the seed paper."""
     from pc_robust_ros.params import load_model

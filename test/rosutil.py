@@ -93,3 +93,66 @@ def running(executable, *args, log_dir: Path, env=None):
                 proc.kill()
                 proc.wait()
         out.close()
+
+
+def list_parameters(node, target, timeout=10.0):
+    """Return the names of every parameter of ``target``."""
+    from rcl_interfaces.srv import ListParameters
+
+    cli = node.create_client(ListParameters, f'{target}/list_parameters')
+    res = call(node, cli, ListParameters.Request(), timeout)
+    return sorted(res.result.names)
+
+
+def dump_parameters(node, target, path, short_floats=False):
+    """Write ``target``'s parameters as ``ros2 param dump`` does (nested YAML, PyYAML).
+
+    With ``short_floats`` a float is written in Python's shortest form (``1e-06``, as
+    some dumps write it), which PyYAML reads back as a string.
+    """
+    import yaml
+
+    names = list_parameters(node, target)
+    values = get_parameters(node, target, names)
+    tree: dict = {}
+    for name, value in zip(names, values, strict=True):
+        *head, last = name.split('.')
+        d = tree
+        for h in head:
+            d = d.setdefault(h, {})
+        d[last] = value
+    text = yaml.dump({target: {'ros__parameters': tree}}, default_flow_style=False)
+    if short_floats:
+        import re
+
+        text = re.sub(r'(?<=: )(\d+)\.0e', r'\1e', text)
+    Path(path).write_text(text)
+    return dict(zip(names, values, strict=True))
+
+
+def load_parameters(node, target, path):
+    """Set ``target``'s parameters from a file one by one, as ``ros2 param load`` does.
+
+    The file is read with PyYAML (``1e-06`` is then a string); every parameter goes in
+    its own set. Returns the results, name -> (successful, reason).
+    """
+    import yaml
+
+    doc = yaml.safe_load(Path(path).read_text())
+    (section,) = doc.values()
+    flat: dict = {}
+
+    def walk(prefix, tree):
+        for k, v in tree.items():
+            name = f'{prefix}.{k}' if prefix else k
+            if isinstance(v, dict):
+                walk(name, v)
+            else:
+                flat[name] = v
+
+    walk('', section['ros__parameters'])
+    out = {}
+    for name, value in flat.items():
+        (r,) = set_parameters(node, target, {name: value})
+        out[name] = (r.successful, r.reason)
+    return out

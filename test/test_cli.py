@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from truth import references
 
 BIN = Path(sys.prefix) / 'bin' / 'pc-robust'
 SUBCOMMANDS = ['model', 'synthesize', 'analyze', 'compare', 'figure', 'replay', 'demo']
@@ -67,13 +68,15 @@ def test_synthesize_json_feeds_analyze(tmp_path, f16_yaml):
 
 
 @pytest.mark.slow  # over 5 s
-def test_synthesize_methods_and_errors(f16_yaml):
+def test_synthesize_methods_and_errors(f16_yaml, nodes_yaml):
     wc = json.loads(run('synthesize', '--method', 'worst_case', '--json', check=True).stdout)
-    assert wc['trace_y'] == pytest.approx(726.75660, rel=1e-6)
+    assert wc['trace_y'] == pytest.approx(references()['f16']['worst_case']['trace_y'],
+                                          rel=1e-6)
     assert wc['certified_mass'] == 1.0
-    mc = json.loads(run('synthesize', '--params', str(f16_yaml), '--node', 'mc_synthesis',
-                        '--json', check=True).stdout)
+    mc = json.loads(run('synthesize', '--params', str(f16_yaml), '--params', str(nodes_yaml),
+                        '--node', 'mc_synthesis', '--json', check=True).stdout)
     assert mc['samples'] == 200 and mc['seed'] == 0
-    assert mc['scenario_epsilon'] == pytest.approx(0.2593, abs=1e-4)
+    assert mc['scenario_epsilon'] == pytest.approx(
+        references()['scenario_epsilon']['samples'][200], abs=1e-4)
     r = run('synthesize', '--theorem', '2')
     assert r.returncode == 2 and 'theorem 2 needs decay_rate > 0' in r.stderr

@@ -27,8 +27,9 @@ def load(run_dir):
 
 
 def sim_args(f16_yaml, log_dir, **extra):
+    """The model file and -p settings (the package's nodes.yaml would outrank -p)."""
     settings = {'log_dir': str(log_dir), 'samples': 200, 'dt': 0.01, 'duration': 2.0,
-                'gain_topics': "['/pc_synthesis/gain']", **extra}
+                'gain_topics': "['/pc_synthesis/gain']", 'real_time_factor': 0.0, **extra}
     args = ['--ros-args', '--params-file', str(f16_yaml)]
     for k, v in settings.items():
         args += ['-p', f'f16_sim:{k}:={v}']

@@ -32,7 +32,7 @@ class Latest:
 
 
 def _overrides(f16_yaml, node='pc_synthesis', **settings):
-    params = read_parameters(f16_yaml, node)
+    params = read_parameters([f16_yaml, f16_yaml.with_name('nodes.yaml')], node)
     params.update(settings)
     return [Parameter(k, value=v) for k, v in params.items()]
 
@@ -194,89 +194,9 @@ def test_bad_parameter_file_stops_with_a_clear_error(tmp_path, f16_yaml):
     from pathlib import Path
 
     bad = tmp_path / 'bad.yaml'
-    bad.write_text(f16_yaml.read_text().replace('order: 5', 'order: 5\n    ordr: 3'))
+    bad.write_text(f16_yaml.with_name('nodes.yaml').read_text().replace(
+        'order: 5', 'order: 5\n    ordr: 3'))
     r = subprocess.run([str(Path(sys.prefix) / 'bin' / 'synthesis_node'), '--ros-args',
                         '--params-file', str(bad)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert "unknown parameter 'ordr'" in r.stderr and 'Traceback' not in r.stderr
-
-
-def _load_launch(name):
-    """Run a launch file's generate_launch_description against stand-ins for `launch`."""
-    import importlib.util
-    import sys
-    import types
-    from pathlib import Path
-
-    made = []
-
-    class Rec:
-        def __init__(self, *args, **kwargs):
-            self.args, self.kwargs = args, kwargs
-            made.append(self)
-
-    fakes = {'launch': {'LaunchDescription': Rec}, 'launch.actions': {
-        'DeclareLaunchArgument': Rec, 'ExecuteProcess': Rec, 'TimerAction': Rec},
-        'launch.substitutions': {'LaunchConfiguration': Rec},
-        'launch_ros': {}, 'launch_ros.actions': {'Node': Rec}}
-    saved = {k: sys.modules.get(k) for k in fakes}
-    try:
-        for mod_name, attrs in fakes.items():
-            mod = types.ModuleType(mod_name)
-            mod.__dict__.update(attrs)
-            sys.modules[mod_name] = mod
-        share = Path(sys.prefix) / 'share' / 'pc_robust_ros'
-        spec = importlib.util.spec_from_file_location(name, share / 'launch' / f'{name}.py')
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        module.generate_launch_description()
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                sys.modules.pop(k, None)
-            else:
-                sys.modules[k] = v
-    return made
-
-
-def test_demo_launch_file_names():
-    import shlex
-    import sys
-    from pathlib import Path
-
-    from setup_names import executables
-
-    made = _load_launch('f16_demo_launch')
-    nodes = [r.kwargs for r in made if 'executable' in r.kwargs]
-    assert {n['name'] for n in nodes} == {'pc_synthesis', 'mc_synthesis', 'wc_synthesis',
-                                          'f16_sim'}
-    assert {n['executable'] for n in nodes} <= set(executables())
-    for n in nodes:
-        if n['name'] != 'f16_sim':
-            assert {'synthesize_on_start': True} in n['parameters']
-    (proc,) = [r.kwargs for r in made if 'cmd' in r.kwargs]
-    assert proc['cmd'][:3] == ['pc-robust', 'compare', '--latest']
-    # The command it runs exists and takes those options.
-    from pc_robust_ros.cli.main import build_parser
-
-    args = build_parser().parse_args(['compare', '--latest', '3', 'runs'])
-    assert args.latest == 3 and args.runs == [Path('runs')]
-    assert (Path(sys.prefix) / 'bin' / shlex.quote('pc-robust')).is_file()
-
-
-def test_launch_file_names():
-    """Load the launch file against stand-ins for `launch` (not installed here)."""
-    import sys
-    from pathlib import Path
-
-    made = _load_launch('synthesis_launch')
-    nodes = [r.kwargs for r in made if 'executable' in r.kwargs]
-    assert {n['name'] for n in nodes} == {'pc_synthesis', 'mc_synthesis', 'wc_synthesis'}
-    assert {(n['package'], n['executable']) for n in nodes} == {('pc_robust_ros',
-                                                                 'synthesis_node')}
-    default = [r for r in made if r.args[:1] == ('params_file',) and 'default_value' in
-               r.kwargs][0].kwargs['default_value']
-    share = Path(sys.prefix) / 'share' / 'pc_robust_ros'
-    assert Path(default) == share / 'config' / 'f16.yaml' and Path(default).is_file()
-    for name in ('pc_synthesis', 'mc_synthesis', 'wc_synthesis'):
-        read_parameters(default, name)

@@ -90,10 +90,17 @@ def _new_runs(runs_dir: Path, before: set[str]) -> list[Path]:
                    and (p / 'metadata.yaml').exists()), key=rank)
 
 
-def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float = 150.0
-             ) -> int:
-    """Run the demo; return the exit code (0 on success)."""
-    from pc_robust_ros.params import load_model
+def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float = 150.0,
+             settings_file: Path | None = None) -> int:
+    """Run the demo; return the exit code (0 on success).
+
+    The nodes load the model file, then the package's node settings (``nodes.yaml``),
+    as the launch files do.
+    """
+    from pc_robust_ros.params import default_settings_file, load_model
+
+    settings_file = settings_file or default_settings_file()
+    files = ['--params-file', str(params_file), '--params-file', str(settings_file)]
 
     t_start = time.monotonic()
     runs_dir = runs_dir.resolve()
@@ -123,10 +130,11 @@ def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float 
     node = rclpy.create_node('pc_robust_demo')
     try:
         for name in DESIGNS:
-            procs.start(name, 'synthesis_node', ['--ros-args', '--params-file', str(params_file),
-                                                 '-r', f'__node:={name}'])
-        procs.start(_SIM, 'f16_sim_node', ['--ros-args', '--params-file', str(params_file),
-                                           '-p', f'{_SIM}:log_dir:={runs_dir}'])
+            procs.start(name, 'synthesis_node', ['--ros-args', *files, '-r', f'__node:={name}'])
+        # As fast as it can (a node's default is real time, for ros2 topic hz and echo).
+        procs.start(_SIM, 'f16_sim_node', ['--ros-args', *files, '-p',
+                                           f'{_SIM}:log_dir:={runs_dir}', '-p',
+                                           f'{_SIM}:real_time_factor:=0.0'])
         clients = {name: node.create_client(Trigger, f'/{name}/synthesize') for name in DESIGNS}
         gains: dict[str, Any] = {}
         for name in DESIGNS:

@@ -14,12 +14,10 @@ from pc_robust_ros.core.chain import SOLVER_CHOICES
 from pc_robust_ros.params import (
     SYNTHESIS_SETTINGS,
     design_arguments,
-    model_from_parameters,
-    read_parameters,
     resolve_settings,
 )
 
-from .common import UsageError, json_arg, params_arg, params_file, print_json
+from .common import FileParameters, UsageError, json_arg, params_arg, print_json, read_files
 
 __all__ = ['add_synthesize_arguments', 'add_analyze_arguments', 'run_synthesize',
            'run_analyze', 'print_result', 'read_gain']
@@ -60,15 +58,13 @@ def _design_args(p: argparse.ArgumentParser, theorem: bool = True) -> None:
         p.add_argument('--cost-bound', type=float, help=tab['cost_bound'].description)
 
 
-def _settings(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Path]:
-    """Return the model, the resolved synthesis settings and the parameter file."""
-    path = params_file(args)
-    params = read_parameters(path, args.node)
-    model = model_from_parameters(params)
+def _settings(args: argparse.Namespace) -> tuple[Any, dict[str, Any], FileParameters]:
+    """Return the model, the resolved synthesis settings and what was read."""
+    read = read_files(args)
     over = {k: getattr(args, a) for a, k in _SYNTH_FLAGS.items() if getattr(args, a, None)
             is not None}
-    settings = resolve_settings(SYNTHESIS_SETTINGS, params, over)
-    return model, settings, path
+    settings = resolve_settings(SYNTHESIS_SETTINGS, read.parameters, over)
+    return read.model(), settings, read
 
 
 def _fmt_matrix(M: Any, indent: str) -> str:
@@ -134,7 +130,7 @@ def print_result(r: SynthesisResult, model: Any, what: str) -> None:
 
 def run_synthesize(args: argparse.Namespace) -> int:
     """Design an EMS-stabilising gain (Theorem 3 by default) and verify it."""
-    model, settings, path = _settings(args)
+    model, settings, read = _settings(args)
     try:
         r = synthesize(model, settings['method'], solver=args.solver, **design_arguments(settings))
     except SynthesisError as exc:
@@ -142,7 +138,7 @@ def run_synthesize(args: argparse.Namespace) -> int:
     if args.json:
         print_json(r.to_dict())
     else:
-        head = (f'{path.name} (model {model.hash}): method {settings["method"]}, theorem '
+        head = (f'{read.names} (model {model.hash}): method {settings["method"]}, theorem '
                 f'{settings["theorem"]}, objective {settings["objective"]}')
         print_result(r, model, head)
     return 0 if r.ok else 1
@@ -179,7 +175,7 @@ def read_gain(path: Path, m: int, n: int) -> np.ndarray:
 
 def run_analyze(args: argparse.Namespace) -> int:
     """Certify EMS stability of a given gain with the largest decay rate (Theorem 1)."""
-    model, settings, path = _settings(args)
+    model, settings, read = _settings(args)
     K = read_gain(args.gain, model.m, model.n)
     r = analyze(model, K, settings['method'], order=settings['order'],
                 truncation=settings['truncation'], samples=settings['samples'],
@@ -189,7 +185,7 @@ def run_analyze(args: argparse.Namespace) -> int:
     if args.json:
         print_json(r.to_dict())
     else:
-        print_result(r, model, f'{path.name} (model {model.hash}): Theorem 1 analysis, '
+        print_result(r, model, f'{read.names} (model {model.hash}): Theorem 1 analysis, '
                                 f'method {settings["method"]}')
     return 0 if r.ok else 1
 

@@ -12,12 +12,13 @@ import sys
 from pathlib import Path
 
 from pc_robust_ros.core.result import to_jsonable
-from pc_robust_ros.params import default_params_file, load_model
 from pc_robust_ros.report.figure import FIGURE_NAME, plot_figure
 from pc_robust_ros.sweep.executors import run_sweep
 from pc_robust_ros.sweep.headline import format_headline, headline, size_statistics
 from pc_robust_ros.sweep.solve_log import CSV_NAME
 from pc_robust_ros.sweep.specs import MAX_REPEATS, sweep_specs
+
+from .common import params_arg, read_files
 
 __all__ = ['add_arguments', 'run', 'parse_orders', 'parse_samples', 'DEFAULT_ORDERS',
            'DEFAULT_SAMPLES', 'DEFAULT_OUT', 'SUMMARY_NAME']
@@ -89,11 +90,7 @@ def parse_samples(text: str, option: str = '--samples') -> list[int]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``pc-robust figure`` to ``parser``."""
-    parser.add_argument('--params', metavar='FILE', type=Path, default=None,
-                        help='ROS parameter YAML with the model (default: the installed '
-                             'config/f16.yaml)')
-    parser.add_argument('--node', metavar='NAME', default=None,
-                        help='node section merged over the model section (default: none)')
+    params_arg(parser)
     parser.add_argument('--orders', metavar='LIST', default=DEFAULT_ORDERS,
                         help=f'PC orders, e.g. 1-20 or 1,2,5 (default {DEFAULT_ORDERS})')
     parser.add_argument('--samples', metavar='LIST', default=DEFAULT_SAMPLES,
@@ -146,8 +143,9 @@ def run(args: argparse.Namespace) -> int:
         On bad option values, naming the option.
     """
     orders, samples = _check(args)
-    path = args.params if args.params is not None else default_params_file()
-    model = load_model(path, args.node)
+    read = read_files(args)
+    model = read.model()
+    path = read.files[0]
     specs = sweep_specs(orders, samples, args.repeats, reduce=args.reduce,
                         worst_case=model.bounded)
     out = Path(args.out)

@@ -3,32 +3,41 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+import math
 from typing import Any
 
 from pc_robust_ros.core import galerkin, generate_expansion
 from pc_robust_ros.core.names import Truncation
-from pc_robust_ros.params import load_model
 
-from .common import json_arg, params_arg, params_file, print_json
+from .common import FileParameters, json_arg, params_arg, print_json, read_files
 
 __all__ = ['add_arguments', 'run', 'model_report']
 
 
-def model_report(path: Path, node: str | None, order: int, truncation: str) -> dict[str, Any]:
-    """Return the model of a file and the sizes of its Galerkin matrices, as JSON values."""
-    model = load_model(path, node)
+def _bound(x: float) -> float | None:
+    """Return a support bound as JSON: an infinite one is null."""
+    return float(x) if math.isfinite(x) else None
+
+
+def model_report(read: FileParameters, order: int, truncation: str) -> dict[str, Any]:
+    """Return the model of a file and the sizes of its Galerkin matrices, as JSON values.
+
+    An unbounded support has ``null`` for its infinite end (``normal``: ``[null, null]``).
+    """
+    model = read.model()
     pc = generate_expansion(order, model.densities, truncation)
     gal = galerkin(model, pc)
     n, m, terms = model.n, model.m, pc.size
     block = 2 * n + m
     return {
-        'params_file': str(path),
+        'params_file': str(read.files[0]),
+        'params_files': [str(f) for f in read.files],
         'model_hash': model.hash,
         'states': list(model.states),
         'inputs': list(model.inputs),
         'parameters': [{'name': p.name, 'density': p.density.spec(),
-                        'family': p.density.family, 'support': list(p.density.support)}
+                        'family': p.density.family,
+                        'support': [_bound(x) for x in p.density.support]}
                        for p in model.parameters],
         'dependence': ('affine' if model.affine else
                        'polynomial' if model.structure.polynomial else 'non-polynomial'),
@@ -78,7 +87,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print the model summary and the sizes of its Galerkin matrices."""
-    r = model_report(params_file(args), args.node, args.order, args.truncation)
+    r = model_report(read_files(args), args.order, args.truncation)
     if args.json:
         print_json(r)
     else:

@@ -8,8 +8,9 @@ reject one that does not match.
 
 from __future__ import annotations
 
+import threading
 from array import array
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -20,12 +21,48 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from pc_robust_ros.params import Setting
 
-__all__ = ['LATCHED', 'matrix_to_msg', 'msg_to_matrix', 'descriptor', 'plain']
+__all__ = ['LATCHED', 'VOLATILE', 'matrix_to_msg', 'msg_to_matrix', 'descriptor', 'plain',
+           'subscribe_latched_and_volatile']
 
 #: Latched: a subscriber that joins late still receives the last message.
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: What ``ros2 topic pub`` and most publishers offer: reliable, volatile.
+VOLATILE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def subscribe_latched_and_volatile(node: Any, msg_type: Any, topic: str,
+                                   callback: Callable[[Any], None], **kwargs: Any) -> None:
+    """Receive a topic from latched and from volatile publishers alike, each message once.
+
+    A transient-local subscription gets the last message of a latched publisher that
+    was there before it, but cannot match a volatile publisher (``ros2 topic pub``);
+    a volatile one matches both but misses what was latched before it joined. So
+    there are two, and a message that reaches both (the same source timestamp and
+    publication sequence number) is passed on once. The latched one stays quiet about
+    the volatile publishers it cannot match.
+    """
+    from rclpy.event_handler import SubscriptionEventCallbacks
+
+    seen: dict[tuple[Any, Any], None] = {}
+    lock = threading.Lock()
+
+    def once(msg: Any, info: Mapping[str, Any]) -> None:
+        key = (info.get('source_timestamp'), info.get('publication_sequence_number'))
+        with lock:
+            if key in seen:
+                return
+            seen[key] = None
+            if len(seen) > 64:
+                seen.pop(next(iter(seen)))
+        callback(msg)
+
+    quiet = SubscriptionEventCallbacks(incompatible_qos=lambda event: None)
+    node.create_subscription(msg_type, topic, once, LATCHED, event_callbacks=quiet, **kwargs)
+    node.create_subscription(msg_type, topic, once, VOLATILE, **kwargs)
 
 
 def matrix_to_msg(M: NDArray[np.float64], labels: Sequence[str] = ('rows', 'cols')

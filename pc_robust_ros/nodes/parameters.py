@@ -1,58 +1,60 @@
-"""What the nodes share: the model keys, declared and read the same way, and main()."""
+"""What the nodes share: their parameters (the model keys and a settings table), and main().
+
+:class:`NodeParameters` declares a node's parameters from one table and keeps
+them valid: it judges every proposed set in the node's on-set callback (naming
+the field and the rule), applies it after, and in the pre-set callback
+
+- turns a string that ROS tools sent for a number or a bool into its type
+  (``ros2 param set`` and ``ros2 param load`` go through PyYAML, which reads
+  ``1e-06`` as a string; rcl reads it as a double), so that a node's own
+  ``ros2 param dump`` loads back;
+- expands ``model_file`` into every ``model.*`` key of that file, so that a model
+  of any size is swapped in one atomic set (and a set of the ``model.*`` keys by
+  hand clears ``model_file``: the model is no longer that file's).
+"""
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Iterable
+import threading
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from pc_robust_ros.core.model import UncertainModel
 from pc_robust_ros.params import (
     MODEL_KEYS,
     ConfigError,
     Setting,
+    check_setting,
     default_params_file,
+    is_ros_own,
+    model_file_parameters,
+    model_from_parameters,
     read_parameters,
 )
 
 from .messages import descriptor, plain
 
-__all__ = ['declare_parameters', 'model_parameters', 'proposed_model', 'run_node', 'ROS_OWN']
+__all__ = ['NodeParameters', 'Snapshot', 'proposed_model', 'run_node']
 
-#: Parameters that every rclpy node has; they belong to rclpy, not to a node's table.
-ROS_OWN = frozenset({'use_sim_time', 'start_type_description_service'})
-
-
-def declare_parameters(node: Node, table: Iterable[Setting]) -> None:
-    """Declare the model keys (defaults: the embedded F-16) and a settings table.
-
-    Raises
-    ------
-    ConfigError
-        When the parameter file gives this node a name it does not know.
-    """
-    table = list(table)
-    names = {s.name for s in table}
-    unknown = sorted(k for k in getattr(node, '_parameter_overrides', {})
-                     if k not in MODEL_KEYS and k not in names and k not in ROS_OWN
-                     and not k.startswith('qos_overrides.'))
-    if unknown:
-        raise ConfigError(f'unknown parameter {unknown[0]!r} for {node.get_name()}; known: '
-                          'model.* keys and ' + ', '.join(sorted(names)))
-    defaults = read_parameters(default_params_file())
-    for key, (_, text) in MODEL_KEYS.items():
-        node.declare_parameter(key, defaults.get(key, ''), ParameterDescriptor(
-            description=text, dynamic_typing=True))
-    for s in table:
-        # An optional setting (default None) is declared as '' and may be given any type.
-        node.declare_parameter(s.name, '' if s.default is None else s.default, descriptor(s))
+_MODEL_FILE = 'model_file'
 
 
-def model_parameters(node: Node) -> dict[str, Any]:
-    """Return the node's current ``model.*`` values (unset optional keys left out)."""
+@dataclass(frozen=True)
+class Snapshot:
+    """A node's parameters at one moment: the model keys, the model, the settings."""
+
+    model_parameters: dict[str, Any]
+    model: UncertainModel
+    settings: dict[str, Any]
+
+
+def _current_model_parameters(node: Node) -> dict[str, Any]:
     out = {}
     for key in MODEL_KEYS:
         v = plain(node.get_parameter(key).value)
@@ -61,7 +63,8 @@ def model_parameters(node: Node) -> dict[str, Any]:
     return out
 
 
-def proposed_model(current: dict[str, Any], params: Iterable[Parameter]) -> dict[str, Any] | None:
+def proposed_model(current: Mapping[str, Any], params: Iterable[Parameter]
+                   ) -> dict[str, Any] | None:
     """Return the model keys after a proposed set, or None if it touches none of them."""
     out = dict(current)
     changed = False
@@ -76,6 +79,139 @@ def proposed_model(current: dict[str, Any], params: Iterable[Parameter]) -> dict
     return out if changed else None
 
 
+class NodeParameters:
+    """The model keys and a settings table of a node: declared, judged, applied.
+
+    Parameters
+    ----------
+    node
+        The node (its name and namespace select the sections of a model file).
+    table
+        Its settings.
+    fixed
+        Names (besides the model, when ``model_fixed``) that a running node refuses
+        to change, with ``fixed_reason``.
+    model_fixed
+        Whether the model (``model.*``, ``model_file``) is fixed while the node runs.
+    on_model_change
+        Called (with the lock held) after the model changed.
+
+    Raises
+    ------
+    ConfigError
+        When the start-up parameters are bad: an unknown name, a bad value, a bad
+        model or model file (naming the field).
+    """
+
+    def __init__(self, node: Node, table: Iterable[Setting], *, fixed: Iterable[str] = (),
+                 fixed_reason: str = '', model_fixed: bool = False,
+                 on_model_change: Callable[[UncertainModel], None] | None = None) -> None:
+        self.node = node
+        self.table = tuple(table)
+        self.names = {s.name for s in self.table}
+        self.fixed = frozenset(fixed)
+        self.fixed_reason = fixed_reason
+        self.model_fixed = model_fixed
+        self.lock = threading.Lock()
+        self._on_model_change = on_model_change
+        self._declare()
+        # Validate the start-up values as one set: a bad file stops the node here, with
+        # the bad field named, before anything is advertised.
+        self.settings = {s.name: check_setting(self.table, s.name,
+                                               plain(node.get_parameter(s.name).value))
+                         for s in self.table}
+        path = self.settings.get(_MODEL_FILE) or ''
+        if path:
+            loaded = model_file_parameters(path, node.get_fully_qualified_name())
+            node.set_parameters([Parameter(k, value=loaded.get(k, '')) for k in MODEL_KEYS])
+        self.model_parameters = _current_model_parameters(node)
+        self.model = model_from_parameters(self.model_parameters)
+        node.add_pre_set_parameters_callback(self._pre_set)
+        node.add_on_set_parameters_callback(self._on_set)
+        node.add_post_set_parameters_callback(self._after_set)
+
+    def _declare(self) -> None:
+        node = self.node
+        unknown = sorted(k for k in getattr(node, '_parameter_overrides', {})
+                         if k not in MODEL_KEYS and k not in self.names and not is_ros_own(k))
+        if unknown:
+            raise ConfigError(f'unknown parameter {unknown[0]!r} for {node.get_name()}; '
+                              'known: model.* keys and ' + ', '.join(sorted(self.names)))
+        defaults = read_parameters(default_params_file())
+        for key, (_, text) in MODEL_KEYS.items():
+            node.declare_parameter(key, defaults.get(key, ''), ParameterDescriptor(
+                description=text, dynamic_typing=True))
+        for s in self.table:
+            # An optional setting (default None) is declared as '' and may be given any type.
+            node.declare_parameter(s.name, '' if s.default is None else s.default,
+                                   descriptor(s))
+
+    def snapshot(self) -> Snapshot:
+        """Return the parameters as they are now (a consistent set)."""
+        with self.lock:
+            return Snapshot(dict(self.model_parameters), self.model, dict(self.settings))
+
+    # -- the set callbacks --------------------------------------------------------------
+    def _pre_set(self, params: list[Parameter]) -> list[Parameter]:
+        out = []
+        touched = {p.name for p in params}
+        for p in params:
+            setting = next((s for s in self.table if s.name == p.name), None)
+            if setting is not None and setting.type in ('bool', 'integer', 'double') and \
+                    isinstance(p.value, str):
+                try:
+                    p = Parameter(p.name, value=setting.check(p.value))
+                except ValueError:
+                    pass  # judged (and refused, naming the rule) in _on_set
+            out.append(p)
+            if p.name == _MODEL_FILE and isinstance(p.value, str) and p.value \
+                    and not self.model_fixed:
+                try:
+                    loaded = model_file_parameters(p.value,
+                                                   self.node.get_fully_qualified_name())
+                except ConfigError:
+                    continue  # refused in _on_set, with the file's error
+                out.extend(Parameter(k, value=loaded.get(k, '')) for k in MODEL_KEYS
+                           if k not in touched)
+        if (touched & set(MODEL_KEYS)) and _MODEL_FILE not in touched and \
+                self.settings.get(_MODEL_FILE) and not self.model_fixed:
+            out.append(Parameter(_MODEL_FILE, value=''))
+        return out
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        """Judge a proposed set (only this node's names); never act here."""
+        try:
+            for p in params:
+                if p.name in self.fixed or (self.model_fixed and (
+                        p.name in MODEL_KEYS or p.name == _MODEL_FILE)):
+                    raise ValueError(f'{p.name} {self.fixed_reason}')
+                if p.name in self.names:
+                    value = check_setting(self.table, p.name, plain(p.value))
+                    if p.name == _MODEL_FILE and value:
+                        model_file_parameters(value, self.node.get_fully_qualified_name())
+            proposed = proposed_model(self.model_parameters, params)
+            if proposed is not None:
+                model_from_parameters(proposed)
+        except (ConfigError, ValueError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _after_set(self, params: list[Parameter]) -> None:
+        with self.lock:
+            for p in params:
+                if p.name in self.names:
+                    self.settings[p.name] = check_setting(self.table, p.name, plain(p.value))
+            proposed = proposed_model(self.model_parameters, params)
+            if proposed is not None:
+                self.model_parameters = proposed
+                self.model = model_from_parameters(proposed)
+                self.node.get_logger().info(
+                    f'model changed: {self.model.hash} ({self.model.n} states, '
+                    f'{self.model.m} inputs, {self.model.d} random parameters)')
+                if self._on_model_change is not None:
+                    self._on_model_change(self.model)
+
+
 def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
              args: list[str] | None = None) -> int:
     """Spin a node until SIGINT or SIGTERM; the ``main()`` of every executable.
@@ -85,6 +221,7 @@ def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
     clean stop exits 0.
     """
     import rclpy
+    from rclpy._rclpy_pybind11 import RCLError
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 
@@ -93,8 +230,9 @@ def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
     try:
         try:
             node = make_node()
-        except (ConfigError, ValueError, ParameterException) as exc:
-            print(f'{prog}: error: {exc}', file=sys.stderr)
+        except (ConfigError, ValueError, TypeError, ParameterException, RCLError) as exc:
+            # Every start-up parameter error: one line, exit 2, no traceback.
+            print(f'{prog}: error: {str(exc).splitlines()[0]}', file=sys.stderr)
             return 2
         executor = MultiThreadedExecutor(num_threads=num_threads)
         executor.add_node(node)

@@ -30,26 +30,23 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, Float64MultiArray, String
 
 from pc_robust_ros import __version__
 from pc_robust_ros.core.simulate import BatchSimulator, draw_deltas, draw_initial_states
-from pc_robust_ros.params import SIM_SETTINGS, ConfigError, check_setting, model_from_parameters
+from pc_robust_ros.params import SIM_SETTINGS, ConfigError
 from pc_robust_ros.runs import RunLogError
 from pc_robust_ros.runs.schema import INPUT_LABELS, SAMPLE_LABELS, STATE_LABELS
 from pc_robust_ros.runs.simulation import SimulationLog, design_label, report_topic
 
-from .messages import LATCHED, matrix_to_msg, msg_to_matrix, plain
-from .parameters import declare_parameters, model_parameters, proposed_model, run_node
+from .messages import LATCHED, matrix_to_msg, msg_to_matrix, subscribe_latched_and_volatile
+from .parameters import NodeParameters, run_node
 
 __all__ = ['SimulatorNode', 'main']
 
-_SETTING_NAMES = {s.name for s in SIM_SETTINGS}
 # Settings a running node can take only at the next start: they fix the shared draws.
 _FIXED = {'samples', 'seed', 'x0', 'x0_mode', 'x0_cov', 'gain_topics'}
 #: States and inputs: reliable with a bounded queue (high rate, large messages).
@@ -69,18 +66,18 @@ class SimulatorNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('f16_sim', **kwargs)
-        declare_parameters(self, SIM_SETTINGS)
-        self._model_params = model_parameters(self)
-        self._model = model_from_parameters(self._model_params)
-        self._settings = {s.name: check_setting(SIM_SETTINGS, s.name,
-                                                plain(self.get_parameter(s.name).value))
-                          for s in SIM_SETTINGS}
-        self._deltas, self._x0 = self._draw()
-        self.add_on_set_parameters_callback(self._on_set)
-        self.add_post_set_parameters_callback(self._after_set)
+        self._params = NodeParameters(
+            self, SIM_SETTINGS, fixed=_FIXED, model_fixed=True,
+            fixed_reason='fixes the shared plant draws; set it in the parameter file and '
+                         'restart the node')
+        start = self._params.snapshot()
+        self._model = start.model
+        self._gain_topics = self._resolve(start.settings['gain_topics'])
+        self._deltas, self._x0 = self._draw(start.settings)
 
         self._lock = threading.Lock()
         self._reports: dict[str, tuple[int, str]] = {}
+        self._last_gain: dict[str, np.ndarray] = {}
         self._queue: queue.Queue[_Run | None] = queue.Queue()
         self._stop = threading.Event()
         self._runs_done = 0
@@ -97,32 +94,47 @@ class SimulatorNode(Node):
         self._x0_pub = self.create_publisher(Float64MultiArray, '~/initial_state', LATCHED)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         group = MutuallyExclusiveCallbackGroup()
-        for topic in self._settings['gain_topics']:
-            self.create_subscription(Float64MultiArray, topic,
-                                     lambda msg, t=topic: self._on_gain(t, msg), LATCHED,
-                                     callback_group=group)
-            rt = report_topic(topic)
-            self.create_subscription(String, rt, lambda msg, t=topic: self._on_report(t, msg),
-                                     LATCHED, callback_group=group)
+        for topic in self._gain_topics:
+            # Gains from latched design nodes and from plain publishers (ros2 topic pub).
+            subscribe_latched_and_volatile(
+                self, Float64MultiArray, topic, lambda msg, t=topic: self._on_gain(t, msg),
+                callback_group=group)
+            subscribe_latched_and_volatile(
+                self, String, report_topic(topic), lambda msg, t=topic: self._on_report(t, msg),
+                callback_group=group)
         self.create_timer(1.0, self._publish_diagnostics,
                           callback_group=MutuallyExclusiveCallbackGroup())
         self._worker = threading.Thread(target=self._work, name='f16_sim-runs', daemon=True)
         self._worker.start()
-        settings = self._settings
+        settings = start.settings
+        pace = (f'{settings["publish_rate"]:g} steps/s' if settings['publish_rate'] > 0 else
+                f'real time x {settings["real_time_factor"]:g}'
+                if settings['real_time_factor'] > 0 else 'as fast as possible')
         self.get_logger().info(
             f'ready: model {self._model.hash}, {settings["samples"]} plants '
-            f'(seed {settings["seed"]}), '
-            f'dt {settings["dt"]:g} s, {self.steps} steps per run; following '
-            + ', '.join(settings['gain_topics']))
+            f'(seed {settings["seed"]}), dt {settings["dt"]:g} s, {self.steps} steps per run '
+            f'({pace}); following ' + ', '.join(self._gain_topics))
 
     # -- parameters ------------------------------------------------------------
     @property
     def steps(self) -> int:
         """Return the number of steps of a run, ``duration / dt``."""
-        return max(1, int(round(self._settings['duration'] / self._settings['dt'])))
+        settings = self._params.snapshot().settings
+        return max(1, int(round(settings['duration'] / settings['dt'])))
 
-    def _draw(self) -> tuple[np.ndarray, np.ndarray]:
-        settings = self._settings
+    def _resolve(self, topics: list[str]) -> list[str]:
+        """Return the gain topics fully qualified, or raise ConfigError naming a bad entry."""
+        out = []
+        for i, topic in enumerate(topics):
+            try:
+                out.append(self.resolve_topic_name(topic))
+            except Exception as exc:  # noqa: BLE001 - rclpy raises RCLError for a bad name
+                why = str(exc).splitlines()[0].removeprefix('failed to resolve name: ')
+                raise ConfigError(f'gain_topics[{i}] = {topic!r} is not a valid topic name: '
+                                  f'{why}') from None
+        return out
+
+    def _draw(self, settings: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
         n = self._model.n
         rng = np.random.default_rng(settings['seed'])
         deltas = draw_deltas(rng, self._model, settings['samples'])
@@ -145,27 +157,6 @@ class SimulatorNode(Node):
             raise ConfigError(str(exc)) from None
         return deltas, x0s
 
-    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
-        try:
-            for p in params:
-                if p.name in _FIXED or (p.name.startswith('model.')):
-                    return SetParametersResult(
-                        successful=False, reason=f'{p.name} fixes the shared plant draws; '
-                        'set it in the parameter file and restart the node')
-                if p.name in _SETTING_NAMES:
-                    check_setting(SIM_SETTINGS, p.name, plain(p.value))
-            if proposed_model(self._model_params, params) is not None:
-                raise ValueError('the model is fixed while the node runs')
-        except ValueError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
-
-    def _after_set(self, params: list[Parameter]) -> None:
-        with self._lock:
-            for p in params:
-                if p.name in _SETTING_NAMES:
-                    self._settings[p.name] = check_setting(SIM_SETTINGS, p.name, plain(p.value))
-
     # -- gains -------------------------------------------------------------------
     def _on_report(self, topic: str, msg: String) -> None:
         with self._lock:
@@ -180,6 +171,14 @@ class SimulatorNode(Node):
             with self._lock:
                 self._rejected = reason
             self._publish_diagnostics()
+            return
+        with self._lock:
+            # A publisher that repeats its gain (ros2 topic pub does, every second)
+            # starts one run, not one a second.
+            same = topic in self._last_gain and np.array_equal(self._last_gain[topic], K)
+            self._last_gain[topic] = K
+        if same:
+            self.get_logger().debug(f'the same gain again on {topic}: no new run')
             return
         self._queue.put(_Run(topic, K, msg, self.get_clock().now().nanoseconds))
 
@@ -218,8 +217,8 @@ class SimulatorNode(Node):
                 self.get_logger().error(f'run for {run.topic} failed: {type(exc).__name__}: '
                                         f'{exc}')
 
-    def _open_log(self, design: str, info: dict[str, Any]) -> SimulationLog | None:
-        log_dir = self._settings['log_dir']
+    def _open_log(self, design: str, info: dict[str, Any], log_dir: str
+                  ) -> SimulationLog | None:
         if not log_dir:
             return None
         try:
@@ -238,10 +237,9 @@ class SimulatorNode(Node):
 
     def _simulate(self, run: _Run) -> None:
         report, report_text = self._report_for(run)
-        with self._lock:
-            settings = dict(self._settings)
+        settings = self._params.snapshot().settings
         design = design_label(run.topic, report)
-        steps = self.steps
+        steps = max(1, int(round(settings['duration'] / settings['dt'])))
         sim = BatchSimulator(self._model, run.K, self._deltas, self._x0, settings['dt'],
                              settings['divergence'])
         start = self.get_clock().now()
@@ -253,7 +251,7 @@ class SimulatorNode(Node):
                 'x0_mode': settings['x0_mode'], 'divergence': settings['divergence'],
                 'report_topic': report_topic(run.topic),
                 'has_report': report is not None}
-        log = self._open_log(design, info)
+        log = self._open_log(design, info, settings['log_dir'])
         if log is not None:
             info['log_path'] = str(log.path)
         with self._lock:
@@ -347,7 +345,7 @@ class SimulatorNode(Node):
             status.level = DiagnosticStatus.OK
             status.message = (f'running {cur["design"]}' if cur else f'{done} runs done')
         values: dict[str, Any] = {'runs_done': done, 'queued': self._queue.qsize(),
-                                  'log_dir': self._settings['log_dir']}
+                                  'log_dir': self._params.snapshot().settings['log_dir']}
         if cur:
             values.update({'current_design': cur['design'], 'current_step': cur['step'],
                            'steps': cur['steps']})

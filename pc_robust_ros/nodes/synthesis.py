@@ -31,29 +31,18 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from pc_robust_ros.core.names import Status
-from pc_robust_ros.params import (
-    SYNTHESIS_SETTINGS,
-    ConfigError,
-    check_setting,
-    design_arguments,
-    model_from_parameters,
-)
+from pc_robust_ros.params import SYNTHESIS_SETTINGS, design_arguments, model_from_parameters
 
-from .messages import LATCHED, matrix_to_msg, plain
-from .parameters import declare_parameters, model_parameters, proposed_model, run_node
+from .messages import LATCHED, matrix_to_msg
+from .parameters import NodeParameters, run_node
 
 __all__ = ['SynthesisNode', 'main', 'solve_job']
-
-_SETTING_NAMES = {s.name for s in SYNTHESIS_SETTINGS}
-
 
 def solve_job(model_params: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any]:
     """Run one synthesis (in the worker process); return the result as JSON values."""
@@ -78,21 +67,14 @@ class SynthesisNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('pc_synthesis', **kwargs)
-        declare_parameters(self, SYNTHESIS_SETTINGS)
-        # Validate the start-up values as one set: a bad file stops the node here,
-        # with the bad field named, before anything is advertised.
-        self._model_params = model_parameters(self)
-        self._model = model_from_parameters(self._model_params)
-        self._settings = {s.name: check_setting(SYNTHESIS_SETTINGS, s.name,
-                                                plain(self.get_parameter(s.name).value))
-                          for s in SYNTHESIS_SETTINGS}
-        self.add_on_set_parameters_callback(self._on_set)
-        self.add_post_set_parameters_callback(self._after_set)
+        self._params = NodeParameters(self, SYNTHESIS_SETTINGS)
+        start = self._params.snapshot()
 
         self._busy = threading.Lock()
         self._state_lock = threading.Lock()
         self._last: dict[str, Any] | None = None
         self._last_gain: np.ndarray | None = None
+        self._gain_model: dict[str, Any] | None = None
         self._closing = False
         self._pool = self._new_pool()
 
@@ -105,38 +87,13 @@ class SynthesisNode(Node):
                             callback_group=self._group)
         self.create_timer(1.0, self._publish_diagnostics, callback_group=self._diag_group)
         self._start_timer = None
-        if self._settings['synthesize_on_start']:
+        if start.settings['synthesize_on_start']:
             self._start_timer = self.create_timer(0.0, self._synthesize_on_start,
                                                   callback_group=self._group)
+        m = start.model
         self.get_logger().info(
-            f'ready: model {self._model.hash} ({self._model.n} states, {self._model.m} '
-            f'inputs, {self._model.d} random parameters), method {self._settings["method"]}')
-
-    # -- parameters ------------------------------------------------------------
-    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
-        """Judge a proposed set (only this node's names); never act here."""
-        try:
-            for p in params:
-                if p.name in _SETTING_NAMES:
-                    check_setting(SYNTHESIS_SETTINGS, p.name, plain(p.value))
-            proposed = proposed_model(self._model_params, params)
-            if proposed is not None:
-                model_from_parameters(proposed)
-        except (ConfigError, ValueError) as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
-
-    def _after_set(self, params: list[Parameter]) -> None:
-        with self._state_lock:
-            for p in params:
-                if p.name in _SETTING_NAMES:
-                    self._settings[p.name] = check_setting(SYNTHESIS_SETTINGS, p.name,
-                                                           plain(p.value))
-            proposed = proposed_model(self._model_params, params)
-            if proposed is not None:
-                self._model_params = proposed
-                self._model = model_from_parameters(proposed)
-                self.get_logger().info(f'model changed: {self._model.hash}')
+            f'ready: model {m.hash} ({m.n} states, {m.m} inputs, {m.d} random parameters), '
+            f'method {start.settings["method"]}')
 
     # -- synthesis ---------------------------------------------------------------
     @staticmethod
@@ -175,10 +132,8 @@ class SynthesisNode(Node):
             return False, ('busy: a synthesis is running; call again when it has answered '
                            '(nothing was queued)')
         try:
-            with self._state_lock:
-                model_params = dict(self._model_params)
-                settings = dict(self._settings)
-                model = self._model
+            now = self._params.snapshot()
+            model_params, settings, model = now.model_parameters, now.settings, now.model
             t0 = time.perf_counter()
             try:
                 fut: Future = self._pool.submit(solve_job, model_params, settings)
@@ -203,8 +158,13 @@ class SynthesisNode(Node):
                 K = np.asarray(result['K'], dtype=float)
                 self._gain_pub.publish(matrix_to_msg(K))
                 self._last_gain = K
+                self._gain_model = {'model_hash': model.hash, 'description':
+                                    model_params.get('model.description', '')}
             else:
                 report['gain_unchanged'] = self._last_gain is not None
+            # The model the latched gain was designed for: this one, or (after a refused
+            # solve) an earlier one, never a half-applied change.
+            report['gain_model'] = self._gain_model
             self._report_pub.publish(String(data=json.dumps(report, allow_nan=False)))
             with self._state_lock:
                 self._last = report
@@ -223,7 +183,7 @@ class SynthesisNode(Node):
         with self._state_lock:
             last = self._last
         status = DiagnosticStatus(name=f'{self.get_name()}: synthesis',
-                                  hardware_id=self._model.hash)
+                                  hardware_id=self._params.snapshot().model.hash)
         busy = self._busy.locked()
         if last is None:
             status.level, status.message = DiagnosticStatus.OK, 'no synthesis yet'
