@@ -21,7 +21,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from .model import UncertainModel
+from .model import DependenceTerm, UncertainModel
 from .pc import PolynomialChaos
 
 __all__ = ['GalerkinModel', 'galerkin']
@@ -30,6 +30,9 @@ FloatArray = NDArray[np.float64]
 
 # Relative size of a commutator below which the Galerkin matrices count as commuting.
 COMMUTE_TOL = 1e-10
+#: Nodes of the Gauss rule of one non-polynomial term, beyond which fewer points
+#: per parameter are used.
+NONPOLYNOMIAL_NODES = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -136,6 +139,29 @@ class GalerkinModel:
         return nodes
 
 
+def _rule_for(t: DependenceTerm, pc: PolynomialChaos, names: tuple[str, ...]
+              ) -> tuple[list[int], list[int]]:
+    """Return the parameters a term depends on and the Gauss points for each.
+
+    A monomial of degree q in a parameter is projected exactly (``p + (q + 2) // 2``
+    points). A non-polynomial term gets ``p + 40`` points per parameter, fewer when
+    it depends on so many parameters that the rule would exceed
+    ``NONPOLYNOMIAL_NODES`` nodes (never fewer than ``p + 12``; see
+    ``docs/numerics.md`` §8).
+    """
+    if t.exponents is not None:
+        variables = [k for k, e in enumerate(t.exponents) if e]
+        return variables, [pc.exact_points([t.exponents[k]])[0] for k in variables]
+    assert t.expr is not None
+    used = t.expr.names()
+    variables = [k for k, name in enumerate(names) if name in used]
+    if not variables:
+        return [], []
+    per = int(NONPOLYNOMIAL_NODES ** (1.0 / len(variables)))
+    n = max(pc.order + 12, min(pc.order + 40, per))
+    return variables, [n] * len(variables)
+
+
 def galerkin(model: UncertainModel, pc: PolynomialChaos) -> GalerkinModel:
     """Project a model onto a basis (exactly, for polynomial dependence).
 
@@ -157,18 +183,16 @@ def galerkin(model: UncertainModel, pc: PolynomialChaos) -> GalerkinModel:
     """
     if tuple(pc.densities) != model.densities:
         raise ValueError('the basis densities do not match the model parameters')
-    terms = model.structure.terms
-    per_dim = [pc.order + 1] * model.d
-    for t in terms:
-        need = pc.exact_points(list(t.exponents) if t.exponents else [None] * model.d)
-        per_dim = [max(a, b) for a, b in zip(per_dim, need, strict=True)]
-    nodes, weights = pc.quadrature(per_dim)
     Ts = []
-    for t in terms:
-        g = t.evaluate(nodes, model.names)
-        if not np.all(np.isfinite(g)):
+    for t in model.structure.terms:
+        variables, points = _rule_for(t, pc, model.names)
+
+        def g(x: FloatArray, t: DependenceTerm = t) -> FloatArray:
+            return t.evaluate(x, model.names)
+
+        G = pc.project(g, variables, points)
+        if not np.all(np.isfinite(G)):
             raise ValueError(f'the term {t.label} is not finite at a quadrature node')
-        G = pc.galerkin(g, nodes, weights)
         # Entries that are zero in exact arithmetic come out as rounding noise
         # (~1e-17); left in, they make near-empty LMI rows that upset solvers'
         # equilibration.

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -20,10 +20,14 @@ from numpy.typing import NDArray
 from .densities import Density
 from .names import Truncation, choice
 
+#: Quadrature nodes evaluated at once by :meth:`PolynomialChaos.project`.
+PROJECTION_CHUNK = 1 << 15
+
 __all__ = [
     'gauss_rule',
     'orthonormal_polynomials',
     'multi_indices',
+    'basis_size',
     'PolynomialChaos',
     'generate_expansion',
 ]
@@ -107,11 +111,31 @@ def multi_indices(d: int, order: int, truncation: str = Truncation.TOTAL
     tensor = choice(Truncation, truncation, 'truncation') is Truncation.TENSOR
     if order < 0:
         raise ValueError(f'order must be >= 0, got {order}')
-    rows = [idx for idx in itertools.product(range(order + 1), repeat=d)
-            if tensor or sum(idx) <= order]
+    if tensor:
+        rows = list(itertools.product(range(order + 1), repeat=d))
+    else:
+        # Total degree <= order, generated directly (the tensor grid has (p + 1)^d rows).
+        rows = [tuple(r) for r in _compositions(d, order)]
     # Graded: by total degree, then reverse-lexicographic (first variable varies slowest).
     rows.sort(key=lambda r: (sum(r), tuple(-v for v in r)))
     return np.array(rows, dtype=np.int64).reshape(len(rows), d)
+
+
+def _compositions(d: int, budget: int) -> Iterator[list[int]]:
+    """Yield every d-tuple of non-negative integers with sum at most ``budget``."""
+    if d == 0:
+        yield []
+        return
+    for first in range(budget + 1):
+        for rest in _compositions(d - 1, budget - first):
+            yield [first, *rest]
+
+
+def basis_size(d: int, order: int, truncation: str = Truncation.TOTAL) -> int:
+    """Return the number of basis terms, ``C(p + d, d)`` (total) or ``(p + 1)^d`` (tensor)."""
+    if choice(Truncation, truncation, 'truncation') is Truncation.TENSOR:
+        return (order + 1) ** d
+    return math.comb(order + d, d)
 
 
 @dataclass(frozen=True)
@@ -200,6 +224,65 @@ class PolynomialChaos:
         g = np.asarray(values, dtype=float).reshape(-1)
         G = phi.T @ ((weights * g)[:, None] * phi)
         return 0.5 * (G + G.T)
+
+    def project(self, g: Callable[[FloatArray], FloatArray], variables: Sequence[int],
+                points: Sequence[int]) -> FloatArray:
+        """Return ``E[Phi Phi^T g]`` for a ``g`` of the parameters ``variables`` only.
+
+        The rule runs over those parameters alone: for the others, orthonormality
+        gives ``E[phi_a phi_b] = δ_ab``, so entries whose other indices differ are
+        exactly zero. Nodes are taken in chunks: memory stays within
+        ``PROJECTION_CHUNK x (N + 1)`` whatever the number of nodes.
+
+        Parameters
+        ----------
+        g
+            The function, called with points of shape ``(q, d)`` (the other
+            coordinates at the parameters' means); returns ``(q,)``.
+        variables
+            The parameters ``g`` depends on.
+        points
+            Gauss points for each of ``variables``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The symmetric ``(N + 1, N + 1)`` Galerkin matrix.
+        """
+        S = list(variables)
+        idx = self.indices
+        others = [k for k in range(self.d) if k not in S]
+        same = np.all(idx[:, None, others] == idx[None, :, others], axis=2)
+        if not S:
+            value = float(np.asarray(g(self.mean[None])).reshape(-1)[0])
+            return value * same.astype(float)
+        sub, inverse = np.unique(idx[:, S], axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        rules = [gauss_rule(self.densities[k], int(n)) for k, n in zip(S, points, strict=True)]
+        counts = [r[0].size for r in rules]
+        total = math.prod(counts)
+        G = np.zeros((sub.shape[0], sub.shape[0]))
+        for start in range(0, total, PROJECTION_CHUNK):
+            flat = np.arange(start, min(start + PROJECTION_CHUNK, total))
+            digits = np.unravel_index(flat, counts)
+            x = np.tile(self.mean, (flat.size, 1))
+            w = np.ones(flat.size)
+            psi = np.ones((flat.size, sub.shape[0]))
+            for j, k in enumerate(S):
+                nodes, weights = rules[j]
+                x[:, k] = nodes[digits[j]]
+                w = w * weights[digits[j]]
+                table = orthonormal_polynomials(self.densities[k], self.order, x[:, k])
+                psi *= table[:, sub[:, j]]
+            gw = w * np.asarray(g(x), dtype=float).reshape(-1)
+            G += psi.T @ (gw[:, None] * psi)
+        out = G[np.ix_(inverse, inverse)] * same
+        return 0.5 * (out + out.T)
+
+    @cached_property
+    def mean(self) -> FloatArray:
+        """Return the parameters' means, shape ``(d,)``."""
+        return np.array([dens.mean() for dens in self.densities])
 
     def exact_points(self, degree: Sequence[int | None]) -> list[int]:
         """Return Gauss points per dimension that project degree-``q`` functions exactly.

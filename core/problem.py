@@ -30,7 +30,7 @@ from .errors import SynthesisError
 from .galerkin import GalerkinModel, galerkin
 from .model import UncertainModel
 from .names import Formulation, Method, Truncation
-from .pc import gauss_rule, generate_expansion
+from .pc import basis_size, gauss_rule, generate_expansion
 from .region import PointSet, reduce_points
 from .sdp import SDP
 
@@ -41,6 +41,12 @@ FloatArray = NDArray[np.float64]
 #: Points per parameter of the worst-case grid for non-affine dependence, by d.
 _GRID = {1: 401, 2: 41, 3: 15, 4: 9}
 _GRID_DEFAULT = 5
+#: Most points of that grid (fewer per parameter beyond; 2 at least).
+GRID_POINTS_MAX = 20_000
+#: Most parameters whose support box's 2^d vertices a worst-case design imposes.
+MAX_BOX_DIM = 16
+#: Memory the coefficient arrays of one LMI may take.
+LMI_BYTES = 2 * 2**30
 
 
 @dataclass(frozen=True)
@@ -102,6 +108,14 @@ class _Posed:
 
 def _pose_pc(model: UncertainModel, order: int, truncation: Truncation, samples: int,
              seed: int, formulation: Formulation, theorem: int) -> _Posed:
+    terms = basis_size(model.d, order, truncation)
+    need = 8 * terms * terms * max(len(model.structure.terms), 1)
+    if need > LMI_BYTES:
+        raise SynthesisError(
+            f'a {truncation} basis of order {order} in {model.d} parameters has {terms} terms; '
+            f'its Galerkin matrices would need about {need / 2**30:.1f} GiB, beyond the '
+            f'{LMI_BYTES / 2**30:.0f} GiB budget: lower the order'
+            + (' or use total degree' if truncation is Truncation.TENSOR else ''))
     gal = galerkin(model, generate_expansion(order, model.densities, truncation))
     commuting = gal.joint_eigenvalues is not None
     info: dict[str, Any] = {'basis_terms': gal.terms, 'galerkin_commutator': gal.commutator}
@@ -161,10 +175,15 @@ def _pose_worst_case(model: UncertainModel, order: int, truncation: Truncation, 
     if model.affine:
         # Affine in Δ with one common (Y, W): the LMI at the box's vertices holds on
         # the whole box (convexity).
+        if model.d > MAX_BOX_DIM:
+            raise SynthesisError(
+                f'worst_case imposes the LMI at the 2^{model.d} vertices of the support box; '
+                f'more than 2^{MAX_BOX_DIM} are beyond the memory budget')
         delta = np.array(list(itertools.product(*support)), dtype=float)
         kind, grid = 'vertices', False
     else:
         per = _GRID.get(model.d, _GRID_DEFAULT)
+        per = max(2, min(per, int(round(GRID_POINTS_MAX ** (1.0 / model.d)))))
         delta = np.array(list(itertools.product(*[np.linspace(lo, hi, per)
                                                   for lo, hi in support])))
         kind, grid = 'grid', True
@@ -208,8 +227,28 @@ def pose(model: UncertainModel, method: Method, *, order: int = 5,
     points, reduction = posed.points, None
     if reduce and points is not None:
         points, reduction = reduce_points(points)
+    _check_size(model, posed, points)
     return Problem(method, posed.formulation, points, posed.points, posed.gal, posed.info,
                    tuple(posed.notes), reduction)
+
+
+def _check_size(model: UncertainModel, posed: _Posed, points: PointSet | None) -> None:
+    """Raise SynthesisError when the LMI's coefficient arrays would exceed LMI_BYTES."""
+    n, m = model.n, model.m
+    nvar = n * (n + 1) + m * n + n * (n + 1) // 2  # Y, Z, W and X (objective trace_p)
+    if posed.gal is not None:
+        k = posed.gal.terms * (n if posed.formulation is not Formulation.DENSE else 2 * n + m)
+        entries, what = nvar * k * k, f'one block of {k} ({posed.gal.terms} terms)'
+    elif points is not None:
+        entries, what = nvar * points.count * n * n, f'{points.count} blocks of {n}'
+    else:
+        return
+    # The blocks' coefficients, their conic data and one working copy.
+    need = 3 * 8 * entries
+    if need > LMI_BYTES:
+        raise SynthesisError(
+            f'the LMI ({what}, {nvar} variables) would need about {need / 2**30:.1f} GiB, '
+            f'beyond the {LMI_BYTES / 2**30:.0f} GiB budget: lower the order or the samples')
 
 
 def blocks_info(sdp: SDP, problem: Problem, model: UncertainModel) -> dict[str, Any]:

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq
+from scipy.optimize import brentq, linprog
 from scipy.spatial import ConvexHull, QhullError
 from scipy.stats import binom
 
@@ -32,6 +32,15 @@ FloatArray = NDArray[np.float64]
 MASS_SAMPLES = 200_000
 MASS_SEED = 0x5EED
 _MAX_HULL_DIM = 8
+#: Entries of the (test points x facets) products of a hull test held at once.
+HULL_TEST_ENTRIES = 1 << 22
+#: Most points whose hull is computed, by dimension. Qhull's facets grow fast with
+#: it: 2000 points gave 9356 facets in 5-D, 63023 in 6-D, 401506 in 7-D (6.7 s) and
+#: 2731496 in 8-D (101 s, 1.7 GB); 500 points 106702 in 7-D, 617426 in 8-D
+#: (docs/numerics.md §8).
+HULL_POINTS = {5: 50_000, 6: 5_000, 7: 1_000, 8: 300}
+#: Test points x facets of the certified-mass hull test at most (fewer samples beyond).
+MASS_WORK = 4e9
 
 
 @dataclass(frozen=True)
@@ -100,6 +109,9 @@ def hull_vertices(g: FloatArray) -> tuple[NDArray[np.intp], str]:
             'end points on a line'
     if rank > _MAX_HULL_DIM:
         return np.arange(J), f'hull in {rank} dimensions not computed; all points kept'
+    if not hull_within_budget(rank, J):
+        return np.arange(J), (f'hull of {J} points in {rank} dimensions not computed: its '
+                              'facets would exceed the memory and time budget; all points kept')
     if J <= rank + 1:
         return np.arange(J), 'points form a simplex'
     try:
@@ -112,28 +124,46 @@ def hull_vertices(g: FloatArray) -> tuple[NDArray[np.intp], str]:
     return _drop_flat_vertices(z, np.sort(hull.vertices)), note
 
 
+def hull_within_budget(rank: int, points: int) -> bool:
+    """Return True when the hull of ``points`` points of this rank fits the budget."""
+    return rank <= 4 or points <= HULL_POINTS.get(rank, 0)
+
+
 def _drop_flat_vertices(z: FloatArray, idx: NDArray[np.intp]) -> NDArray[np.intp]:
     """Drop "vertices" that lie on the hull of the others within rounding.
 
     Qhull keeps a point that sits on an edge of a grid up to rounding error (the
     joint eigenvalues of the Galerkin matrices are exact only to ~1e-16); such a
     point adds a redundant block. Keeping it would still be exact, just slower.
+
+    A vertex is dropped when its l1 distance to the hull of the vertices still
+    kept is within rounding: one small linear program per vertex (HiGHS), not one
+    hull per vertex (which took 256 s for the 256 corners of an 8-cube).
     """
     tol = 1e-10 * max(float(np.abs(z).max()), 1.0)
     keep = list(idx)
-    changed = True
-    while changed and len(keep) > z.shape[1] + 1:
-        changed = False
-        for v in list(keep):
-            rest = [i for i in keep if i != v]
-            try:
-                h = ConvexHull(z[rest])
-            except QhullError:
-                continue
-            if np.all(h.equations[:, :-1] @ z[v] + h.equations[:, -1] <= tol):
-                keep.remove(v)
-                changed = True
+    r = z.shape[1]
+    for v in list(keep):
+        if len(keep) <= r + 1:
+            break
+        rest = [i for i in keep if i != v]
+        if _distance_to_hull(z[rest], z[v]) <= tol:
+            keep.remove(v)
     return np.array(sorted(keep), dtype=np.intp)
+
+
+def _distance_to_hull(pts: FloatArray, x: FloatArray) -> float:
+    """Return the l1 distance from ``x`` to the convex hull of the rows of ``pts``."""
+    k, r = pts.shape
+    # variables: weights lam (k), slacks s+ (r), s- (r); pts^T lam + s+ - s- = x, sum lam = 1
+    a_eq = np.zeros((r + 1, k + 2 * r))
+    a_eq[:r, :k] = pts.T
+    a_eq[:r, k:k + r] = np.eye(r)
+    a_eq[:r, k + r:] = -np.eye(r)
+    a_eq[r, :k] = 1.0
+    cost = np.concatenate([np.zeros(k), np.ones(2 * r)])
+    res = linprog(cost, A_eq=a_eq, b_eq=np.append(x, 1.0), bounds=(0, None), method='highs')
+    return float(res.fun) if res.status == 0 else math.inf
 
 
 def reduce_points(points: PointSet) -> tuple[PointSet, dict[str, Any]]:
@@ -143,26 +173,53 @@ def reduce_points(points: PointSet) -> tuple[PointSet, dict[str, Any]]:
                               'reduction': note}
 
 
-def _inside_hull(g_test: FloatArray, g_pts: FloatArray) -> NDArray[np.bool_]:
+@dataclass(frozen=True)
+class _Hull:
+    """The points' affine frame and, in 2 or more dimensions, their convex hull there."""
+
+    centre: FloatArray
+    basis: FloatArray
+    rank: int
+    hull: ConvexHull | None
+    zp: FloatArray
+
+    @classmethod
+    def of(cls, g_pts: FloatArray) -> _Hull:
+        centre, basis, rank = _affine_frame(g_pts)
+        zp = (g_pts - centre) @ basis.T
+        return cls(centre, basis, rank, ConvexHull(zp) if rank >= 2 else None, zp)
+
+    @property
+    def facets(self) -> int:
+        return 2 if self.hull is None else int(self.hull.equations.shape[0])
+
+
+def _inside_hull(g_test: FloatArray, g_pts: FloatArray, frame: _Hull | None = None
+                 ) -> NDArray[np.bool_]:
     """Return which test points lie in the convex hull of ``g_pts`` (both in g-space)."""
-    centre, basis, rank = _affine_frame(g_pts)
+    h = frame if frame is not None else _Hull.of(g_pts)
     scale = max(float(np.abs(g_pts).max()), 1.0)
     tol = 1e-9 * scale
-    resid = (g_test - centre) - ((g_test - centre) @ basis.T) @ basis
+    resid = (g_test - h.centre) - ((g_test - h.centre) @ h.basis.T) @ h.basis
     on_span = np.linalg.norm(resid, axis=1) <= tol
-    if rank == 0:
+    if h.rank == 0:
         return on_span
-    zt = (g_test - centre) @ basis.T
-    zp = (g_pts - centre) @ basis.T
-    if rank == 1:
-        return on_span & (zt[:, 0] >= zp[:, 0].min() - tol) & (zt[:, 0] <= zp[:, 0].max() + tol)
-    hull = ConvexHull(zp)
-    inside = np.all(zt @ hull.equations[:, :-1].T + hull.equations[:, -1] <= tol, axis=1)
+    zt = (g_test - h.centre) @ h.basis.T
+    if h.hull is None:
+        return on_span & (zt[:, 0] >= h.zp[:, 0].min() - tol) & \
+            (zt[:, 0] <= h.zp[:, 0].max() + tol)
+    normals, offsets = h.hull.equations[:, :-1], h.hull.equations[:, -1]
+    # Test points in chunks: memory stays at HULL_TEST_ENTRIES whatever the number
+    # of points and facets (200000 x 10624 facets would be 16 GiB at once).
+    inside = np.empty(zt.shape[0], dtype=bool)
+    step = max(1, HULL_TEST_ENTRIES // max(len(offsets), 1))
+    for i in range(0, zt.shape[0], step):
+        inside[i:i + step] = np.all(zt[i:i + step] @ normals.T + offsets <= tol, axis=1)
     return on_span & inside
 
 
 def certified_region(model: UncertainModel, points: PointSet | None, *, box: bool = False,
-                     grid: bool = False, reason: str = '') -> tuple[dict[str, Any], float]:
+                     grid: bool = False, reason: str = '') -> tuple[dict[str, Any], float | None]:
     """Return the set of Δ on which a block-wise certificate holds, and its probability.
 
     Parameters
@@ -183,7 +240,8 @@ def certified_region(model: UncertainModel, points: PointSet | None, *, box: boo
     Returns
     -------
     region, mass
-        ``region`` describes the set and how ``mass`` was computed.
+        ``region`` describes the set and how ``mass`` was computed; ``mass`` is None
+        when it cannot be computed within the budget (the region says why).
     """
     if points is None:
         return ({'kind': 'nodes', 'description': reason or 'the certificate holds for the '
@@ -225,6 +283,13 @@ def certified_region(model: UncertainModel, points: PointSet | None, *, box: boo
             f'of the {points.count} {points.kind.replace("_", " ")}')
     if grid:
         desc += '; a grid, not a proof for the rest of the box'
+    _, _, rank = _affine_frame(points.g)
+    if rank > _MAX_HULL_DIM or not hull_within_budget(rank, points.count):
+        return ({'kind': 'hull', 'description': desc, 'mass_method': (
+            f'not computed: the hull of {points.count} points in {rank} dimensions is beyond '
+            'the memory and time budget')}, None)
+    frame = _Hull.of(points.g)
+    samples = int(min(MASS_SAMPLES, max(20_000, MASS_WORK // frame.facets)))
     rng = np.random.default_rng(MASS_SEED)
     if model.d == 1:
         # Quantile cells: the probability of each is exactly 1/M.
@@ -233,13 +298,13 @@ def certified_region(model: UncertainModel, points: PointSet | None, *, box: boo
         test = model.parameters[0].density.ppf(q)[:, None]
         method = f'quadrature ({M} equal-probability cells)'
     else:
-        test = np.column_stack([p.density.sample(rng, MASS_SAMPLES) for p in model.parameters])
-        method = f'sample ({MASS_SAMPLES} draws, seed {MASS_SEED})'
-    inside = _inside_hull(s.coefficients(test, names), points.g)
+        test = np.column_stack([p.density.sample(rng, samples) for p in model.parameters])
+        method = f'sample ({samples} draws, seed {MASS_SEED})'
+    inside = _inside_hull(s.coefficients(test, names), points.g, frame)
     mass = float(inside.mean())
     region = {'kind': 'hull', 'description': desc, 'mass_method': method}
     if model.d > 1:
-        region['mass_std_error'] = math.sqrt(max(mass * (1 - mass), 0.0) / MASS_SAMPLES)
+        region['mass_std_error'] = math.sqrt(max(mass * (1 - mass), 0.0) / samples)
     return region, mass
 
 

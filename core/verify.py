@@ -10,6 +10,7 @@ per-Δ Lyapunov equations, by high-order Gauss quadrature.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,8 +22,9 @@ from .model import UncertainModel
 from .pc import generate_expansion
 
 __all__ = ['VerificationSet', 'verification_points', 'verification_set', 'max_real_eig',
-           'lyapunov_solutions', 'expected_cost', 'verify_gain', 'GRID_POINTS', 'SAMPLE_POINTS',
-           'SAMPLE_SEED']
+           'lyapunov_solutions', 'expected_cost', 'verify_gain', 'SampledCertificate',
+           'sampled_certificate', 'clopper_pearson_lower', 'GRID_POINTS', 'SAMPLE_POINTS',
+           'SAMPLE_SEED', 'CERTIFICATE_SAMPLES', 'CERTIFICATE_SEED', 'CONFIDENCE']
 
 FloatArray = NDArray[np.float64]
 
@@ -31,6 +33,17 @@ SAMPLE_POINTS = 20_000
 SAMPLE_SEED = 0xC0DE
 #: Tail probability left out at each unbounded end of a support.
 TAIL = 1e-6
+#: Plants of the seeded sample on which a certificate without a hull argument is checked.
+CERTIFICATE_SAMPLES = 20_000
+CERTIFICATE_SEED = 0xCE27
+#: Confidence of the Clopper-Pearson lower bound on the certified mass.
+CONFIDENCE = 0.99
+#: Box vertices join the verification sample up to this many parameters (2^12 vertices).
+MAX_CORNER_DIM = 12
+#: Expected-cost quadrature nodes at most (fewer nodes per parameter beyond).
+COST_NODES = 50_000
+#: Matrix entries processed at once by the checks on many plants.
+CHUNK_ENTRIES = 1 << 22
 
 
 def verification_points(model: UncertainModel) -> tuple[FloatArray, str]:
@@ -55,7 +68,7 @@ def verification_points(model: UncertainModel) -> tuple[FloatArray, str]:
 
 
 def _box_corners(model: UncertainModel) -> FloatArray | None:
-    if not model.bounded:
+    if not model.bounded or model.d > MAX_CORNER_DIM:
         return None
     sup = [p.density.support for p in model.parameters]
     return np.array([[sup[k][b] for k, b in enumerate(bits)]
@@ -105,10 +118,17 @@ def expected_cost(model: UncertainModel, K: FloatArray, nodes_per_dim: int | Non
     QK = model.Q + K.T @ model.R @ K
     if nodes_per_dim is None:
         nodes_per_dim = {1: 64, 2: 24, 3: 12}.get(model.d, 6)
+        # At most COST_NODES nodes: 6 per parameter up to d = 6, then fewer (2 at least).
+        nodes_per_dim = max(2, min(nodes_per_dim, int(COST_NODES ** (1.0 / model.d))))
     pc = generate_expansion(0, model.densities, 'tensor')
     nodes, weights = pc.quadrature(nodes_per_dim)
-    P, stable = lyapunov_solutions(model.closed_loop(K, nodes), QK)
-    traces = np.where(stable, np.trace(np.nan_to_num(P), axis1=1, axis2=2), math.inf)
+    n = model.n
+    step = chunk_size(n ** 4 + 4 * n * n)
+    traces = np.empty(nodes.shape[0])
+    for i in range(0, nodes.shape[0], step):
+        P, stable = lyapunov_solutions(model.closed_loop(K, nodes[i:i + step]), QK)
+        traces[i:i + step] = np.where(stable, np.trace(np.nan_to_num(P), axis1=1, axis2=2),
+                                      math.inf)
     how = f'Gauss quadrature, {nodes_per_dim} nodes per parameter ({nodes.shape[0]} in all)'
     if not np.all(np.isfinite(traces)):
         return math.inf, how + '; unstable at a node'
@@ -117,33 +137,38 @@ def expected_cost(model: UncertainModel, K: FloatArray, nodes_per_dim: int | Non
 
 @dataclass(frozen=True)
 class VerificationSet:
-    """The points a gain is checked on, and the plant matrices at each of them.
+    """The points a gain is checked on, whose plants are formed a chunk at a time.
 
     Attributes
     ----------
+    model
+        The model.
     points
         Δ, shape ``(q, d)``.
     description
         What the points are (a grid, a seeded sample, ...).
-    A, B
-        A(Δ) and B(Δ) at the points, shapes ``(q, n, n)`` and ``(q, n, m)``.
     """
 
+    model: UncertainModel
     points: FloatArray
     description: str
-    A: FloatArray
-    B: FloatArray
+
+    def batches(self) -> Iterator[tuple[FloatArray, FloatArray]]:
+        """Yield A(Δ) and B(Δ) for consecutive chunks of the points.
+
+        Memory stays within ``CHUNK_ENTRIES`` matrix entries (and their products)
+        whatever the number of points and the size of the model.
+        """
+        n, m = self.model.n, self.model.m
+        step = chunk_size(4 * n * (n + m))
+        for i in range(0, self.points.shape[0], step):
+            yield self.model.matrices(self.points[i:i + step])
 
 
 def verification_set(model: UncertainModel) -> VerificationSet:
-    """Return the verification points and A, B at each of them.
-
-    Computed once per synthesis and shared by the checks of the gain and of the
-    certificate (for d > 1 it is a 20000-point sample).
-    """
+    """Return the verification points (shared by the checks of the gain and certificate)."""
     pts, desc = verification_points(model)
-    A, B = model.matrices(pts)
-    return VerificationSet(pts, desc, A, B)
+    return VerificationSet(model, pts, desc)
 
 
 def verify_gain(model: UncertainModel, K: FloatArray, vset: VerificationSet | None = None
@@ -158,7 +183,8 @@ def verify_gain(model: UncertainModel, K: FloatArray, vset: VerificationSet | No
         ``expected_cost`` (E[tr P_Δ(K)]) and ``expected_cost_method``.
     """
     vset = vset if vset is not None else verification_set(model)
-    mre = np.linalg.eigvals(vset.A + vset.B @ K).real.max(axis=1)
+    mre = np.concatenate([np.linalg.eigvals(A + B @ K).real.max(axis=1)
+                          for A, B in vset.batches()])
     i = int(np.argmax(mre))
     cost, how = expected_cost(model, K)
     return {
@@ -170,3 +196,96 @@ def verify_gain(model: UncertainModel, K: FloatArray, vset: VerificationSet | No
         'expected_cost': cost,
         'expected_cost_method': how,
     }
+
+
+def chunk_size(per_item: int) -> int:
+    """Return how many items of ``per_item`` matrix entries to process at once."""
+    return max(1, CHUNK_ENTRIES // max(per_item, 1))
+
+
+def clopper_pearson_lower(successes: int, trials: int, confidence: float) -> float:
+    """Return the one-sided Clopper-Pearson lower bound on a success probability.
+
+    The bound p_lo with ``P(Binomial(trials, p_lo) >= successes) = 1 - confidence``,
+    i.e. the ``1 - confidence`` quantile of Beta(successes, trials - successes + 1).
+    """
+    from scipy.stats import beta
+
+    if successes <= 0:
+        return 0.0
+    return float(beta.ppf(1.0 - confidence, successes, trials - successes + 1))
+
+
+@dataclass(frozen=True)
+class SampledCertificate:
+    """Where a certificate P holds on a seeded sample of plants.
+
+    Attributes
+    ----------
+    holds
+        Plants with ``A_cl^T P + P A_cl + alpha P ⪯ 0`` (the decay certificate).
+    stable
+        Plants whose closed loop is Hurwitz.
+    samples, seed
+        The sample: ``samples`` draws of Δ from the model's density with
+        ``numpy.random.default_rng(seed)``.
+    confidence
+        Of :attr:`lower_bound`.
+    """
+
+    holds: int
+    stable: int
+    samples: int
+    seed: int
+    confidence: float
+
+    @property
+    def fraction(self) -> float:
+        """Return the fraction of the sample on which the certificate holds."""
+        return self.holds / self.samples
+
+    @property
+    def lower_bound(self) -> float:
+        """Return the Clopper-Pearson lower bound on the certified mass."""
+        return clopper_pearson_lower(self.holds, self.samples, self.confidence)
+
+    def region(self, why: str) -> dict[str, Any]:
+        """Return the certified region's description (see ``SynthesisResult``)."""
+        return {
+            'kind': 'sample',
+            'description': f'{why}; the plants of a seeded sample on which A_cl^T P + P A_cl '
+                           '+ alpha P ⪯ 0 holds',
+            'mass_method': (f'sample ({self.samples} plants, seed {self.seed:#x}); '
+                            f'>= {self.lower_bound:.6g} at {self.confidence:g} confidence '
+                            '(Clopper-Pearson)'),
+            'mass_lower_bound': self.lower_bound,
+            'confidence': self.confidence,
+            'samples': self.samples,
+            'robustly_stable_fraction': self.stable / self.samples,
+        }
+
+
+def sampled_certificate(model: UncertainModel, P: FloatArray, K: FloatArray, alpha: float,
+                        samples: int = CERTIFICATE_SAMPLES, seed: int = CERTIFICATE_SEED,
+                        confidence: float = CONFIDENCE) -> SampledCertificate:
+    """Check a certificate P of a gain K on a seeded sample of plants, in chunks.
+
+    The certificate holds at Δ when ``A_cl^T P + P A_cl + alpha P ⪯ 0`` with
+    ``A_cl = A(Δ) + B(Δ) K``, i.e. when the decay rate it certifies there,
+    ``-λ_max(P^-½ (A_cl^T P + P A_cl) P^-½)``, is at least ``alpha`` (to 1e-9).
+    """
+    rng = np.random.default_rng(seed)
+    delta = np.column_stack([p.density.sample(rng, samples) for p in model.parameters])
+    n = model.n
+    w, V = np.linalg.eigh(0.5 * (P + P.T))
+    Ph = (V / np.sqrt(w)) @ V.T
+    tol = 1e-9 * max(1.0, alpha)
+    holds = stable = 0
+    step = chunk_size(4 * n * n)
+    for i in range(0, samples, step):
+        Acl = model.closed_loop(K, delta[i:i + step])
+        S = Ph @ (Acl.transpose(0, 2, 1) @ P + P @ Acl) @ Ph
+        rate = -np.linalg.eigvalsh(0.5 * (S + S.transpose(0, 2, 1))).max(axis=1)
+        holds += int(np.sum(rate >= alpha - tol))
+        stable += int(np.sum(np.linalg.eigvals(Acl).real.max(axis=1) < 0))
+    return SampledCertificate(holds, stable, samples, seed, confidence)

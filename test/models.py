@@ -40,3 +40,22 @@ def two_parameter_f16(f16, truncation_note=''):
     A[7] = '0.9276*(1 + 0.4*e)'
     p['model.A'] = A
     return model_from_parameters(p)
+
+
+def coupled_model(nonaffine=True, d=3):
+    """The 4-state model of the coupled benchmarks: d uniform parameters on [-1, 1].
+
+    A[1,0] = -exp(0.3 d1) and A[1,1] = -(0.2 + 0.1 d2)**2 (non-affine) or their affine
+    versions -(1 + 0.3 d1) and -(0.04 + 0.04 d2); A[3,2] = -(1 + 0.2 d3); d4 and d5
+    scale the couplings A[1,2] and A[3,0]. ``dense_reference.coupled_matrices`` is the
+    same model written independently.
+    """
+    names = tuple(f'd{i + 1}' for i in range(d))
+    a10, a11 = (('-exp(0.3*d1)', '-(0.2 + 0.1*d2)**2') if nonaffine
+                else ('-(1 + 0.3*d1)', '-(0.04 + 0.04*d2)'))
+    A = [['0', '1', '0', '0'],
+         [a10, a11, '0.1*(1 + 0.5*d4)' if d >= 4 else '0.1', '0'],
+         ['0', '0', '0', '1'],
+         ['0.1*(1 + 0.5*d5)' if d >= 5 else '0.1', '0', '-(1 + 0.2*d3)', '-0.3']]
+    return flat_model(A, [[0.0], [1.0], [0.0], [0.5]], np.eye(4), [[1.0]], names=names,
+                      densities=['uniform(-1, 1)'] * d)
