@@ -173,7 +173,9 @@ def galerkin_block(V: Layout, gal: GalerkinModel, sc: Scaling, alpha: float, wit
     F[V.slices['w']] = sym_mul(Bz[None], EW)[0]
     if with_z:
         F[V.slices['z']] = EY
-    return BlockGroup(np.zeros((1, N1 * n, N1 * n)), F[None], 'galerkin')
+    # The mean's block (basis term 0, the constant) bounds the program on its own.
+    return BlockGroup(np.zeros((1, N1 * n, N1 * n)), F[None], 'galerkin',
+                      seed=np.eye(N1 * n)[:, :n])
 
 
 def dense_block(V: Layout, gal: GalerkinModel, sc: Scaling, alpha: float) -> BlockGroup:
@@ -195,4 +197,7 @@ def dense_block(V: Layout, gal: GalerkinModel, sc: Scaling, alpha: float) -> Blo
     F[V.slices['w']] = Fw
     F0 = np.zeros((1, k, k))
     F0[0, a:, a:] = -np.eye(b + N1 * m)
+    # No seed: the dense form is the reference as written, solved whole (with chordal
+    # decomposition: 0.03-0.2 s for the F-16 at orders 2-5, where the active-subspace
+    # rounds took 1.5-2.3 s; docs/numerics.md §8).
     return BlockGroup(F0, F[None], 'dense')

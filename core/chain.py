@@ -27,7 +27,7 @@ from .blocks import Layout
 from .names import Status
 from .scaling import Scaling, recentred
 from .sdp import SDP, SolveOutcome, sym_from_coords
-from .solvers import SOLVERS, solve_sdp
+from .solvers import SOLVERS, check_solver, solve_sdp
 
 __all__ = ['Program', 'Attempt', 'solve_chain', 'SOLVER_CHOICES']
 
@@ -121,12 +121,6 @@ class Attempt:
         return f'{names[-1]} (fallback after {tried})'
 
 
-def _check_solver(solver: str) -> None:
-    if solver not in SOLVER_CHOICES:
-        raise ValueError(f'solver must be one of {", ".join(map(repr, SOLVER_CHOICES))}, '
-                         f'got {solver!r}')
-
-
 def solve_chain(build: Callable[[Scaling], Program], scalings: list[Scaling],
                 solver: str = 'auto') -> Attempt:
     """Solve ``build(scaling)`` in a chain of attempts (see the module docstring).
@@ -138,7 +132,7 @@ def solve_chain(build: Callable[[Scaling], Program], scalings: list[Scaling],
     scalings
         The coordinates to try, best first.
     solver
-        ``'auto'`` (the chain) or one backend name.
+        ``'auto'`` (the chain) or one backend name (``'cvxpy:NAME'`` included).
 
     Returns
     -------
@@ -146,7 +140,7 @@ def solve_chain(build: Callable[[Scaling], Program], scalings: list[Scaling],
         The first optimal or infeasible attempt; otherwise the first attempt, with
         the whole log.
     """
-    _check_solver(solver)
+    check_solver(solver)
     log: list[str] = []
     total = 0.0
     first: tuple[SolveOutcome, Scaling, Program] | None = None
@@ -167,9 +161,9 @@ def solve_chain(build: Callable[[Scaling], Program], scalings: list[Scaling],
 
     for name, sc in attempts():
         program = build(sc)
-        out = solve_sdp(program.sdp, name)
+        out = solve_sdp(program.sdp, name, polish=solver == 'auto')
         total += out.solve_time_s
-        log.append(f'{name} ({sc.name} scaling): {out.status} [{out.detail}]')
+        log.append(f'{out.solver} ({sc.name} scaling): {out.status} [{out.detail}]')
         if out.status in (Status.OPTIMAL, Status.INFEASIBLE):
             return Attempt(out, sc, program, tuple(log), total)
         if first is None:

@@ -25,7 +25,7 @@ from .region import scenario_epsilon
 from .result import SynthesisResult
 from .scaling import msqrt
 from .sdp import SDP, BlockGroup, SolveOutcome, sym_basis, sym_from_coords
-from .solvers import solve_sdp
+from .solvers import check_solver, solve_sdp
 from .synthesis import check_order, check_samples, galerkin_closed_loop, region_of
 from .theorems import BISECTION_RTOL
 from .verify import verify_gain
@@ -61,6 +61,7 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
         raise ValueError("formulation 'dense' is the Theorem 3 LMI; use auto, split or coupled")
     check_order(method_, order)
     check_samples(method_, samples)
+    check_solver(solver)
     problem = pose(model, method_, order=order,
                    truncation=choice(Truncation, truncation, 'truncation'), samples=samples,
                    seed=seed, formulation=formulation_, theorem=1, reduce=reduce)
@@ -116,7 +117,7 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
     def feasible(alpha: float) -> tuple[bool, SolveOutcome, SDP]:
         nonlocal total, solves
         sdp = build(alpha)
-        out = solve_sdp(sdp, 'clarabel' if solver in ('auto', 'clarabel') else 'cvxopt')
+        out = solve_sdp(sdp, 'clarabel' if solver == 'auto' else solver)
         if not out.ok and solver == 'auto':
             out = solve_sdp(sdp, 'cvxopt')
         total += out.solve_time_s

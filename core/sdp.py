@@ -69,11 +69,17 @@ def sym_from_coords(y: FloatArray, n: int) -> FloatArray:
 
 @dataclass(frozen=True)
 class BlockGroup:
-    """``J`` blocks of size ``k``: ``F0`` is ``(J, k, k)`` and ``F`` is ``(J, nvar, k, k)``."""
+    """``J`` blocks of size ``k``: ``F0`` is ``(J, k, k)`` and ``F`` is ``(J, nvar, k, k)``.
+
+    ``seed``, for a single large block, is a ``(k, s)`` orthonormal set of directions
+    on which the block alone keeps the program bounded (for the Galerkin LMI, the
+    mean's block): where :mod:`pc_robust_ros.core.subspace` starts.
+    """
 
     F0: FloatArray
     F: FloatArray
     label: str = ''
+    seed: FloatArray | None = field(default=None, compare=False, repr=False)
 
     @property
     def count(self) -> int:

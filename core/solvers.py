@@ -1,26 +1,33 @@
 """The solver backends of :class:`~pc_robust_ros.core.sdp.SDP` programs.
 
 Clarabel (the default) and cvxopt (an independent interior-point solver, the
-stated fallback) read the same program. A backend never raises for a solver
-failure: the :class:`~pc_robust_ros.core.sdp.SolveOutcome` says what happened,
-and only ``Status.OPTIMAL`` (Clarabel ``Solved``, cvxopt ``optimal``) counts.
+stated fallback) read the same program; ``cvxpy:NAME`` poses it in cvxpy for
+any SDP solver that cvxpy has installed (SCS, MOSEK for a licensed user, ...).
+A backend never raises for a solver failure: the
+:class:`~pc_robust_ros.core.sdp.SolveOutcome` says what happened, and only
+``Status.OPTIMAL`` (Clarabel ``Solved``, cvxopt ``optimal``) counts.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import scipy.sparse as sp
 
 from .names import Status
 from .sdp import SDP, SolveOutcome
+from .subspace import large_group, solve_on_subspace
 
-__all__ = ['SOLVERS', 'solve_sdp', 'CHORDAL_MIN_SIZE']
+__all__ = ['SOLVERS', 'CVXPY_PREFIX', 'solve_sdp', 'check_solver', 'cvxpy_solvers',
+           'CHORDAL_MIN_SIZE', 'CVXPY_OPTIONS']
 
 #: The backends, by name.
 SOLVERS = ('clarabel', 'cvxopt')
+#: ``cvxpy:NAME`` poses the program in cvxpy and solves it with cvxpy's solver NAME.
+CVXPY_PREFIX = 'cvxpy:'
 #: Blocks larger than this make Clarabel decompose the PSD cones (chordal sparsity).
 CHORDAL_MIN_SIZE = 24
 
@@ -39,7 +46,7 @@ _CLARABEL_STATUS = {
 }
 
 
-def _solve_clarabel(sdp: SDP, time_limit: float) -> SolveOutcome:
+def _solve_clarabel(sdp: SDP, time_limit: float, relaxation: bool = False) -> SolveOutcome:
     import clarabel
 
     A, b = sdp.conic_data()
@@ -59,7 +66,15 @@ def _solve_clarabel(sdp: SDP, time_limit: float) -> SolveOutcome:
     # blocks into cliques: orders of magnitude faster there. On the small blocks of
     # the split forms it gains nothing and costs accuracy (1e-7 instead of 1e-8 in
     # tr Y, measured on the F-16), so it is used for large blocks only.
-    settings.chordal_decomposition_enable = max(g.size for g in sdp.groups) > CHORDAL_MIN_SIZE
+    settings.chordal_decomposition_enable = (
+        not relaxation and max(g.size for g in sdp.groups) > CHORDAL_MIN_SIZE)
+    if relaxation:
+        # The relaxations of the active-subspace method have small dense cones. Clarabel's
+        # dynamic regularisation of the KKT pivots leaves their F-16 instances at
+        # AlmostSolved (11 of 11 from one degree-3 run); without it, and with steps of at
+        # most 0.95 of the way to the boundary, all 11 end Solved (docs/numerics.md §8).
+        settings.dynamic_regularization_enable = False
+        settings.max_step_fraction = 0.95
     P = sp.csc_matrix((sdp.nvar, sdp.nvar))
     t0 = time.perf_counter()
     try:
@@ -124,7 +139,8 @@ def _solve_cvxopt(sdp: SDP, time_limit: float) -> SolveOutcome:
                         info={'relative_gap': float(r.get('relative gap') or math.nan)})
 
 
-def solve_sdp(sdp: SDP, solver: str = 'clarabel', time_limit: float = 600.0) -> SolveOutcome:
+def solve_sdp(sdp: SDP, solver: str = 'clarabel', time_limit: float = 600.0,
+              polish: bool = False) -> SolveOutcome:
     """Solve an SDP with one backend.
 
     Parameters
@@ -132,19 +148,116 @@ def solve_sdp(sdp: SDP, solver: str = 'clarabel', time_limit: float = 600.0) -> 
     sdp
         The program.
     solver
-        ``'clarabel'`` or ``'cvxopt'``.
+        ``'clarabel'``, ``'cvxopt'`` or ``'cvxpy:NAME'`` (the program posed in cvxpy and
+        solved by its solver NAME; only cvxpy's ``optimal`` counts).
     time_limit
         Seconds before the solver stops (Clarabel only).
+    polish
+        With Clarabel, let cvxopt answer a relaxation of the active-subspace
+        method that Clarabel solves only inaccurately (:mod:`~pc_robust_ros.core.subspace`).
 
     Returns
     -------
     SolveOutcome
         Never raises for a solver failure; the status says what happened.
     """
+    if solver.startswith(CVXPY_PREFIX):
+        return _solve_cvxpy(sdp, solver[len(CVXPY_PREFIX):], time_limit)
     backend = _BACKENDS.get(solver)
     if backend is None:
-        raise ValueError(f'solver must be one of {", ".join(SOLVERS)}, got {solver!r}')
-    return backend(sdp, time_limit)
+        raise ValueError(f'solver must be one of {", ".join(SOLVERS)} or cvxpy:NAME, '
+                         f'got {solver!r}')
+    index = large_group(sdp) if solver == 'clarabel' else None
+    if index is None:
+        return backend(sdp, time_limit)
+    # A large block: on an active subspace first (whose blocks are dense and small),
+    # the full program with chordal decomposition when that does not end.
+    relax = [lambda p: _solve_clarabel(p, time_limit, relaxation=True)]
+    if polish:
+        relax.append(lambda p: _solve_cvxopt(p, time_limit))
+    out = solve_on_subspace(sdp, relax, index)
+    if out is not None:
+        return out
+    full = backend(sdp, time_limit)
+    return replace(full, detail=f'{full.detail} (the active-subspace rounds did not end)')
+
+
+def _solve_cvxpy(sdp: SDP, name: str, time_limit: float) -> SolveOutcome:
+    """Pose the program in cvxpy and solve it with cvxpy's solver ``name``."""
+    import cvxpy as cp
+
+    cscale = float(np.abs(sdp.c).max()) or 1.0
+    x = cp.Variable(sdp.nvar)
+    cons = []
+    for g in sdp.groups:
+        k = g.size
+        for j in range(g.count):
+            # F0 + sum_i x_i F_i, as one affine matrix expression (row-major entries).
+            Fm = g.F[j].reshape(sdp.nvar, k * k).T
+            M = cp.reshape(Fm @ x, (k, k), order='C') + g.F0[j]
+            cons.append(0.5 * (M + M.T) << 0)
+    if sdp.E is not None:
+        cons.append(np.atleast_2d(sdp.E) @ x == np.atleast_1d(sdp.e))
+    prob = cp.Problem(cp.Minimize((sdp.c / cscale) @ x), cons)
+    t0 = time.perf_counter()
+    try:
+        prob.solve(solver=name, **CVXPY_OPTIONS.get(name, {}))
+    except (cp.error.SolverError, ValueError, ArithmeticError) as exc:
+        return SolveOutcome(Status.FAILED, None, f'cvxpy:{name}',
+                            f'cvxpy:{name} raised {str(exc).splitlines()[0]}', 0,
+                            time.perf_counter() - t0)
+    elapsed = time.perf_counter() - t0
+    raw = str(prob.status)
+    status = {cp.OPTIMAL: Status.OPTIMAL, cp.INFEASIBLE: Status.INFEASIBLE,
+              cp.UNBOUNDED: Status.UNBOUNDED}.get(raw, Status.INACCURATE if 'inaccurate' in raw
+                                                  else Status.FAILED)
+    xv = None if x.value is None or status in (Status.INFEASIBLE, Status.UNBOUNDED) else \
+        np.asarray(x.value, dtype=float).ravel()
+    stats = prob.solver_stats
+    return SolveOutcome(status, xv, f'cvxpy:{name}', f'cvxpy:{name}: {raw}',
+                        int(getattr(stats, 'num_iters', 0) or 0),
+                        float(getattr(stats, 'solve_time', None) or elapsed),
+                        objective=float(prob.value) * cscale if xv is not None else math.nan)
+
+
+#: Accuracy options of the cvxpy solvers, so that an ``optimal`` status means what
+#: Clarabel's ``Solved`` means (gap and feasibility at about 1e-8).
+CVXPY_OPTIONS: dict[str, dict[str, float | int]] = {
+    'CLARABEL': {},
+    # Iterative refinement: without it cvxpy's CVXOPT stops at 'unknown' on the F-16.
+    'CVXOPT': {'abstol': 1e-8, 'reltol': 1e-8, 'feastol': 1e-8, 'refinement': 3,
+               'max_iters': 200},
+    'SCS': {'eps_abs': 1e-9, 'eps_rel': 1e-9, 'max_iters': 200_000},
+    'MOSEK': {},
+}
+
+
+def cvxpy_solvers() -> list[str]:
+    """Return the SDP-capable solvers that cvxpy has installed here."""
+    import cvxpy as cp
+
+    sdp_capable = {'CLARABEL', 'CVXOPT', 'SCS', 'MOSEK', 'COPT', 'SDPA'}
+    return [name for name in cp.installed_solvers() if name in sdp_capable]
+
+
+def check_solver(solver: str) -> str:
+    """Return ``solver`` if it names a backend, or raise ValueError naming the field.
+
+    ``auto``, ``clarabel``, ``cvxopt``, or ``cvxpy:NAME`` for an SDP solver that
+    cvxpy has installed (``cvxpy:CLARABEL``, ``cvxpy:SCS``, ``cvxpy:MOSEK``, ...).
+    """
+    if not isinstance(solver, str):
+        raise ValueError(f'solver must be a string, got {solver!r}')
+    if solver in ('auto', *SOLVERS):
+        return solver
+    if solver.startswith(CVXPY_PREFIX):
+        name = solver[len(CVXPY_PREFIX):]
+        installed = cvxpy_solvers()
+        if name not in installed:
+            raise ValueError(f'solver {solver!r}: cvxpy has no SDP solver {name!r} installed '
+                             f'here; installed: {", ".join(installed) or "none"}')
+        return solver
+    raise ValueError(f'solver must be auto, clarabel, cvxopt or cvxpy:NAME, got {solver!r}')
 
 
 _BACKENDS = {'clarabel': _solve_clarabel, 'cvxopt': _solve_cvxopt}
