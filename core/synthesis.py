@@ -47,8 +47,9 @@ from .problem import Problem, blocks_info, pose
 from .region import PointSet, certified_region, scenario_epsilon
 from .result import SynthesisResult
 from .scaling import Scaling, check_stabilizable, msqrt
+from .solvers import check_solver
 from .theorems import Solved, decay_gain, max_decay_gain, optimal_gain
-from .verify import VerificationSet, verification_set, verify_gain
+from .verify import VerificationSet, sampled_certificate, verification_set, verify_gain
 
 __all__ = ['synthesize', 'CERTIFICATE_TOL', 'SINGULAR_Y', 'certified_alpha',
            'galerkin_closed_loop', 'check_order', 'check_samples', 'region_of']
@@ -94,17 +95,19 @@ def _certificate_on_set(vset: VerificationSet, sc: Scaling, Yz: FloatArray, Wz: 
 
     Also returns the fraction of the set where the LMI holds.
     """
-    Az, Bz = sc.A(vset.A), sc.B(vset.B)
-    AY = Az @ Yz + Bz @ Wz
-    F = AY + AY.transpose(0, 2, 1) + alpha * Yz
-    if lmi is Lmi.COST:
-        YC = Yz @ sc.Cz
-        F = F + YC @ YC.T + Wz.T @ Wz
-    lam = np.linalg.eigvalsh(F).max(axis=1)
+    lams = []
+    for A, B in vset.batches():
+        AY = sc.A(A) @ Yz + sc.B(B) @ Wz
+        F = AY + AY.transpose(0, 2, 1) + alpha * Yz
+        if lmi is Lmi.COST:
+            YC = Yz @ sc.Cz
+            F = F + YC @ YC.T + Wz.T @ Wz
+        lams.append(np.linalg.eigvalsh(F).max(axis=1))
+    lam = np.concatenate(lams)
     return float(lam.max()), float(np.mean(lam <= CERTIFICATE_TOL))
 
 
-def region_of(model: UncertainModel, problem: Problem) -> tuple[dict[str, Any], float]:
+def region_of(model: UncertainModel, problem: Problem) -> tuple[dict[str, Any], float | None]:
     """Return the set of Δ a design's certificate covers, and its probability."""
     if problem.all_points is None:
         gal = problem.gal
@@ -121,29 +124,52 @@ def region_of(model: UncertainModel, problem: Problem) -> tuple[dict[str, Any], 
                             grid=bool(problem.info.get('grid')))
 
 
-_WORST_CASE: OrderedDict[tuple[str, Objective, float], tuple[float, float] | None] = \
+def _region(model: UncertainModel, problem: Problem, P: FloatArray, K: FloatArray,
+            alpha: float) -> tuple[dict[str, Any], float | None]:
+    """Return the certified region and mass: by a hull argument, or on a seeded sample.
+
+    For non-affine dependence the LMI is affine in the coefficients g(Δ), not in Δ:
+    a hull of points in g-space covers the curved set {g(Δ)} only where it bulges
+    (its mass is near 0 for convex g such as exp or squares), and a coupled PC
+    design certifies the projected system only. What such a design certifies is
+    then measured on a seeded sample of plants (:func:`sampled_certificate`).
+    """
+    region, mass = region_of(model, problem)
+    if model.affine and region.get('kind') != 'nodes':
+        return region, mass
+    why = ('the dependence on Δ is not affine, so no hull of points covers a set of Δ'
+           if not model.affine else region['description'])
+    cert = sampled_certificate(model, P, K, alpha)
+    return cert.region(why), cert.fraction
+
+
+_WORST_CASE: OrderedDict[tuple[str, Objective, float], tuple[float, float] | str] = \
     OrderedDict()
 
 
 def _worst_case_gap(model: UncertainModel, objective: Objective, alpha: float, trace_y: float,
-                    trace_p: float) -> float | None:
-    """Return how much less conservative than the worst case a design is (>= 0)."""
+                    trace_p: float) -> tuple[float | None, str]:
+    """Return how much less conservative than the worst case a design is (>= 0), or why not."""
     key = (model.hash, objective, alpha)
     if key not in _WORST_CASE:
         try:
             r = synthesize(model, Method.WORST_CASE, objective=objective, decay_rate=alpha,
                            worst_case_reference=False, verify=False)
-        except SynthesisError:
-            return None
-        _WORST_CASE[key] = (r.trace_y, float(np.trace(r.P))) if r.ok else None  # type: ignore
+        except SynthesisError as exc:
+            _WORST_CASE[key] = f'not computed: {exc}'
+        except MemoryError as exc:
+            _WORST_CASE[key] = f'not computed: out of memory ({exc})'
+        else:
+            _WORST_CASE[key] = ((r.trace_y, float(np.trace(r.P))) if r.ok  # type: ignore
+                                else f'not computed: the worst-case design is {r.status}')
         if len(_WORST_CASE) > _WORST_CASE_CACHE:
             _WORST_CASE.popitem(last=False)
     wc = _WORST_CASE[key]
-    if wc is None:
-        return None
+    if isinstance(wc, str):
+        return None, wc
     if objective is Objective.TRACE_Y:
-        return (trace_y - wc[0]) / abs(wc[0])
-    return (wc[1] - trace_p) / abs(wc[1])
+        return (trace_y - wc[0]) / abs(wc[0]), 'computed'
+    return (wc[1] - trace_p) / abs(wc[1]), 'computed'
 
 
 def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
@@ -188,7 +214,10 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
     reduce
         Keep only the convex-hull vertices of the points (exact; split formulations).
     solver
-        ``'auto'`` (Clarabel, then cvxopt), ``'clarabel'`` or ``'cvxopt'``.
+        ``'auto'`` (Clarabel, then cvxopt), ``'clarabel'``, ``'cvxopt'``, or
+        ``'cvxpy:NAME'``: the same scaled LMI posed in cvxpy and solved by its solver
+        NAME (``CLARABEL``, ``CVXOPT``, ``SCS``, ``MOSEK``, ...); only an optimal
+        status counts.
     scenario_beta
         Confidence parameter of the scenario bound reported for ``'mc'``.
     worst_case_reference
@@ -226,6 +255,7 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
         raise ValueError('theorem 2 needs decay_rate > 0, or maximize_decay')
     check_order(method_, order)
     check_samples(method_, samples)
+    check_solver(solver)
     formulation_ = choice(Formulation, formulation, 'formulation')
     truncation_ = choice(Truncation, truncation, 'truncation')
     A0, B0 = model.nominal()
@@ -309,6 +339,7 @@ def _result(model: UncertainModel, problem: Problem, solved: Solved, *, order: i
     verification['certificate_tol'] = CERTIFICATE_TOL
     verification['decay_rate_requested'] = alpha
     verification['scaling'] = sc.name
+    verification['solver_log'] = list(att.log)
     verification['lmi'] = solved.lmi
     verification['objective'] = solved.objective if solved.lmi is Lmi.COST else None
     verification['trace_p'] = float(np.trace(P))
@@ -318,12 +349,13 @@ def _result(model: UncertainModel, problem: Problem, solved: Solved, *, order: i
     if notes:
         verification['warnings'] = notes
 
-    region, mass = region_of(model, problem)
+    region, mass = _region(model, problem, P, K, alpha)
     gap = None
-    if worst_case_reference and method is not Method.WORST_CASE and theorem == 3 and \
-            model.bounded:
-        gap = _worst_case_gap(model, solved.objective, alpha, float(np.trace(Y)),
-                              float(np.trace(P)))
+    if not worst_case_reference:
+        verification['worst_case_reference'] = 'skipped (worst_case_reference is false)'
+    elif method is not Method.WORST_CASE and theorem == 3 and model.bounded:
+        gap, verification['worst_case_reference'] = _worst_case_gap(
+            model, solved.objective, alpha, float(np.trace(Y)), float(np.trace(P)))
     reason = '; '.join(notes + ([f'after {"; ".join(att.log[:-1])}'] if len(att.log) > 1
                                 else []))
     return SynthesisResult(

@@ -40,6 +40,8 @@ def test_model_json(f16_yaml):
     (['model', '--params', '/nonexistent.yaml'], 'cannot read parameter file'),
     (['model', '--truncation', 'sparse'], 'invalid choice'),
     (['nosuch'], 'invalid choice'),
+    (['synthesize', '--solver', 'cvxpy:NOSUCH'],
+     "solver 'cvxpy:NOSUCH': cvxpy has no SDP solver 'NOSUCH' installed here"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, fragment):
     r = run(*args)
@@ -80,3 +82,29 @@ def test_synthesize_methods_and_errors(f16_yaml, nodes_yaml):
         references()['scenario_epsilon']['samples'][200], abs=1e-4)
     r = run('synthesize', '--theorem', '2')
     assert r.returncode == 2 and 'theorem 2 needs decay_rate > 0' in r.stderr
+
+
+def test_a_resource_failure_is_one_line_and_exit_2(monkeypatch, capsys):
+    import importlib
+    design = importlib.import_module('pc_robust_ros.cli.design')
+    cli = importlib.import_module('pc_robust_ros.cli.main')
+
+    def out_of_memory(*args, **kwargs):
+        raise MemoryError('Unable to allocate 15.8 GiB for an array with shape (200000, 10624)')
+
+    monkeypatch.setattr(design, 'synthesize', out_of_memory)
+    assert cli.main(['synthesize', '--order', '2']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ['pc-robust synthesize: error: out of memory: Unable to allocate 15.8 GiB '
+                   'for an array with shape (200000, 10624)']
+
+
+def test_header_names_the_objective_solved_and_the_reference_can_be_skipped():
+    r = run('synthesize', '--order', '2', '--decay-rate', '0.5', '--no-worst-case-reference',
+            check=True)
+    head = r.stdout.splitlines()[0]
+    assert head.endswith('objective trace_p (asked: trace_y)'), head
+    assert 'worst case' not in r.stdout
+    j = json.loads(run('synthesize', '--order', '2', '--no-worst-case-reference', '--json',
+                       check=True).stdout)
+    assert j['worst_case_gap'] is None

@@ -88,7 +88,8 @@ def test_no_reduction_for_coupled_or_non_affine(f16):
     r = synthesize(model, 'pc', order=2)  # total degree, d = 2: coupled
     assert r.formulation == 'coupled' and r.blocks['reduced'] is False
     assert 'not applicable' in r.blocks['reduction']
-    assert r.certified_region['kind'] == 'nodes' and r.certified_mass == 0.0
+    # No set of Δ by a hull argument: the certificate is measured on a seeded sample.
+    assert r.certified_region['kind'] == 'sample' and 0.0 < r.certified_mass <= 1.0
     assert 'do not commute' in r.certified_region['description']
     # d and d**2 both present: the Galerkin matrices do not commute either.
     nonaff = flat_model([['-1 + 0.3*d + 0.2*d**2', '1'], ['0', '-2']], [[0.0], [1.0]],

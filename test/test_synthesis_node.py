@@ -103,7 +103,8 @@ def test_cross_process(ros, f16_yaml, f16, tmp_path):
         assert not np.allclose(msg_to_matrix(gain.last), K5)
 
         # Bad parameters are refused with a reason naming the field; nothing changes.
-        bad = {'order': -1, 'method': 'bayes', 'model.R': [1.0, 0.0, 0.0, -1.0]}
+        bad = {'order': -1, 'method': 'bayes', 'model.R': [1.0, 0.0, 0.0, -1.0],
+               'solver': 'cvxpy:NOSUCH'}
         for name, value in bad.items():
             (r,) = set_parameters(client, '/pc_synthesis', {name: value})
             assert not r.successful and name.split('.')[-1] in r.reason, r.reason
@@ -112,6 +113,15 @@ def test_cross_process(ros, f16_yaml, f16, tmp_path):
         (r,) = set_parameters(client, '/pc_synthesis', {'model.A': A})
         assert not r.successful and "model.A[0,3]" in r.reason and "unknown name 'z'" in r.reason
         assert get_parameters(client, '/pc_synthesis', ['order']) == [10]
+
+        # The solver gateway and skipping the worst-case reference, as node parameters.
+        (r,) = set_parameters(client, '/pc_synthesis', {'solver': 'cvxpy:CLARABEL',
+                                                        'worst_case_reference': False},
+                              atomic=True)
+        assert r.successful, r.reason
+        res = trigger(client, '/pc_synthesis/synthesize')
+        assert res.success and 'tr Y = 728.75' in res.message, res.message
+        assert res.message.endswith('(cvxpy:CLARABEL)'), res.message
 
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0

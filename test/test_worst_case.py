@@ -56,7 +56,8 @@ def test_non_affine_worst_case_is_a_grid_not_a_proof():
     r = synthesize(model, 'worst_case')
     assert r.status == 'optimal' and r.blocks['points'] == 401
     assert 'grid' in r.reason and 'not proven' in r.reason
-    assert r.certified_region['kind'] == 'hull' and 'not a proof' in \
+    # What the grid design certifies is measured on a seeded sample of plants.
+    assert r.certified_region['kind'] == 'sample' and 'not affine' in \
         r.certified_region['description']
 
 

@@ -10,7 +10,6 @@ from typing import Any
 import numpy as np
 
 from pc_robust_ros.core import SynthesisError, SynthesisResult, analyze, synthesize
-from pc_robust_ros.core.chain import SOLVER_CHOICES
 from pc_robust_ros.params import (
     SYNTHESIS_SETTINGS,
     design_arguments,
@@ -29,7 +28,8 @@ _SYNTH_FLAGS = {
     'seed': 'seed', 'objective': 'objective', 'theorem': 'theorem',
     'decay_rate': 'decay_rate', 'maximize_decay': 'maximize_decay',
     'cost_bound': 'cost_bound', 'formulation': 'formulation', 'reduce': 'reduce',
-    'scenario_beta': 'scenario_beta',
+    'scenario_beta': 'scenario_beta', 'solver': 'solver',
+    'worst_case_reference': 'worst_case_reference',
 }
 
 
@@ -45,10 +45,13 @@ def _design_args(p: argparse.ArgumentParser, theorem: bool = True) -> None:
                    help=tab['formulation'].description)
     p.add_argument('--no-reduce', dest='reduce', action='store_const', const=False,
                    default=None, help='impose the LMI at every node or sample (no hull reduction)')
-    p.add_argument('--solver', choices=SOLVER_CHOICES, default='auto',
-                   help='conic solver: auto (Clarabel, then cvxopt), clarabel or cvxopt')
+    p.add_argument('--solver', metavar='{auto,clarabel,cvxopt,cvxpy:NAME}',
+                   help=tab['solver'].description)
     p.add_argument('--scenario-beta', type=float, help=tab['scenario_beta'].description)
     if theorem:
+        p.add_argument('--no-worst-case-reference', dest='worst_case_reference',
+                       action='store_const', const=False, default=None,
+                       help='skip the worst-case design solved for comparison')
         p.add_argument('--objective', choices=tab['objective'].choices,
                        help=tab['objective'].description)
         p.add_argument('--theorem', type=int, choices=(2, 3), help=tab['theorem'].description)
@@ -100,7 +103,16 @@ def print_result(r: SynthesisResult, model: Any, what: str) -> None:
         line += f'; {pts} points, no reduction'
     print(f'  blocks        {line}')
     print(f'  formulation   {r.formulation}' + (f' ({b["choice"]})' if 'choice' in b else ''))
-    if r.certified_region:
+    if r.certified_region and r.certified_region.get('kind') == 'sample':
+        cr = r.certified_region
+        n = cr['samples']
+        print(f'  certified     mass {r.certified_mass:.6g} on a seeded sample: '
+              f'{round(r.certified_mass * n)} of {n} plants satisfy A_cl^T P + P A_cl + '
+              f'alpha P <= 0, robustly stable {cr["robustly_stable_fraction"]:.6g};')
+        print(f'                mass >= {cr["mass_lower_bound"]:.6g} at '
+              f'{cr["confidence"]:g} confidence (Clopper-Pearson). Why sampled: '
+              f'{cr["description"].split(";")[0]}')
+    elif r.certified_region:
         cr = r.certified_region
         bounds = cr.get('bounds')
         where = (' x '.join(f'[{lo:.6g}, {hi:.6g}]' for lo, hi in bounds) + ': ') if bounds \
@@ -114,9 +126,12 @@ def print_result(r: SynthesisResult, model: Any, what: str) -> None:
         print(f'  scenario      P(a new plant violates the LMI) <= {r.scenario_epsilon:.4g} '
               f'with confidence {conf} (Calafiore-Campi, {v.get("scenario_decision_variables")}'
               ' decision variables)')
+    if r.worst_case_gap is None and str(v.get('worst_case_reference', '')).startswith('not'):
+        print(f'  worst case    {v["worst_case_reference"]}')
     if r.worst_case_gap is not None:
+        kind = 'vertex' if model.affine else 'grid'
         print(f'  worst case    {100 * r.worst_case_gap:.4g}% less conservative than the '
-              'worst-case (vertex) design')
+              f'worst-case ({kind}) design')
     if 'max_real_eig' in v:
         stable = 'robustly stable' if v['robustly_stable'] else 'NOT stable everywhere'
         print(f'  verification  max Re eig(A+BK) = {v["max_real_eig"]:.6g} on the '
@@ -132,14 +147,19 @@ def run_synthesize(args: argparse.Namespace) -> int:
     """Design an EMS-stabilising gain (Theorem 3 by default) and verify it."""
     model, settings, read = _settings(args)
     try:
-        r = synthesize(model, settings['method'], solver=args.solver, **design_arguments(settings))
+        r = synthesize(model, settings['method'], **design_arguments(settings))
     except SynthesisError as exc:
         raise UsageError(str(exc)) from None
     if args.json:
         print_json(r.to_dict())
     else:
+        # The objective actually solved: max tr Y can be degenerate and switch to min tr P.
+        solved = r.verification.get('objective') or settings['objective']
         head = (f'{read.names} (model {model.hash}): method {settings["method"]}, theorem '
-                f'{settings["theorem"]}, objective {settings["objective"]}')
+                f'{settings["theorem"]}, objective {solved}')
+        if str(solved) != str(settings['objective']):
+            head += f' (asked: {settings["objective"]})'
+
         print_result(r, model, head)
     return 0 if r.ok else 1
 
@@ -180,7 +200,7 @@ def run_analyze(args: argparse.Namespace) -> int:
     r = analyze(model, K, settings['method'], order=settings['order'],
                 truncation=settings['truncation'], samples=settings['samples'],
                 seed=settings['seed'], formulation=settings['formulation'],
-                reduce=settings['reduce'], solver=args.solver,
+                reduce=settings['reduce'], solver=settings['solver'],
                 scenario_beta=settings['scenario_beta'])
     if args.json:
         print_json(r.to_dict())

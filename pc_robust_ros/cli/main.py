@@ -89,6 +89,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f'pc-robust {args.command}: error: {msg}', file=sys.stderr)
         return EXIT_BAD_INPUT
+    except MemoryError as exc:
+        # numpy's _ArrayMemoryError says how much it could not allocate.
+        msg = str(exc).splitlines()[0] if str(exc) else 'the machine has no memory left'
+        print(f'pc-robust {args.command}: error: out of memory: {msg}', file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:

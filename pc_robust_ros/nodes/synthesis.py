@@ -53,6 +53,9 @@ def solve_job(model_params: dict[str, Any], settings: dict[str, Any]) -> dict[st
         r = synthesize(model, settings['method'], **design_arguments(settings))
     except (SynthesisError, ValueError) as exc:
         return {'status': Status.ERROR.value, 'reason': str(exc), 'K': None}
+    except MemoryError as exc:
+        return {'status': Status.ERROR.value, 'K': None,
+                'reason': f'out of memory: {str(exc).splitlines()[0] if str(exc) else exc!r}'}
     return r.to_dict()
 
 
@@ -230,7 +233,7 @@ def _one_line(result: dict[str, Any]) -> str:
     status = result.get('status')
     if status == Status.OPTIMAL and result.get('trace_y') is not None:
         return (f'{status}: tr Y = {result["trace_y"]:.6f}, ||P|| = {result["p_norm"]:.2f}, '
-                f'solve {1e3 * result["solve_time_s"]:.1f} ms')
+                f'solve {1e3 * result["solve_time_s"]:.1f} ms ({result.get("solver")})')
     reason = str(result.get('reason') or '').splitlines()[0] if result.get('reason') else ''
     return f'{status}: {reason}'[:500]
 

@@ -9,11 +9,12 @@ tables from the same YAML file, so both accept and reject the same values.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 from pc_robust_ros.core.names import Formulation, Method, Objective, Truncation
+from pc_robust_ros.core.solvers import check_solver
 
 from .ros_yaml import parse_ros_scalar
 
@@ -52,6 +53,7 @@ class Setting:
     low: float | None = None
     high: float | None = None
     read_only: bool = False
+    validate: Callable[[Any], Any] | None = field(default=None, compare=False, repr=False)
 
     def check(self, value: Any) -> Any:
         """Return ``value`` converted to this setting's type, or raise ValueError.
@@ -104,6 +106,8 @@ class Setting:
                 raise ValueError(f'{name} must be >= {self.low:g}, got {value!r}')
             if self.high is not None and value > self.high:
                 raise ValueError(f'{name} must be <= {self.high:g}, got {value!r}')
+        if self.validate is not None:
+            value = self.validate(value)
         return value
 
 
@@ -152,6 +156,12 @@ SYNTHESIS_SETTINGS: tuple[Setting, ...] = (
             'keep only the convex-hull vertices of the nodes or samples where that is exact'),
     Setting('scenario_beta', 'double', 1e-6,
             'confidence parameter beta of the Monte-Carlo scenario bound', low=1e-300, high=0.5),
+    Setting('solver', 'string', 'auto',
+            'conic solver: auto (Clarabel, then cvxopt), clarabel, cvxopt, or cvxpy:NAME (the '
+            'same LMI through cvxpy, e.g. cvxpy:SCS, cvxpy:MOSEK)', validate=check_solver),
+    Setting('worst_case_reference', 'bool', True,
+            'also solve the worst-case design, to report how much less conservative this one '
+            'is (needs bounded support; costs one more solve)'),
     Setting('synthesize_on_start', 'bool', False,
             'run one synthesis when the node starts (node only)'),
 )
