@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from .model import DependenceTerm, UncertainModel
 from .pc import PolynomialChaos
+from .zoh import ZohTerm
 
 __all__ = ['GalerkinModel', 'galerkin']
 
@@ -33,6 +34,8 @@ COMMUTE_TOL = 1e-10
 #: Nodes of the Gauss rule of one non-polynomial term, beyond which fewer points
 #: per parameter are used.
 NONPOLYNOMIAL_NODES = 2_000_000
+#: Change between two Gauss rules below which held-plant Galerkin matrices count as converged.
+HELD_RTOL = 1e-13
 
 
 @dataclass(frozen=True)
@@ -183,19 +186,62 @@ def galerkin(model: UncertainModel, pc: PolynomialChaos) -> GalerkinModel:
     """
     if tuple(pc.densities) != model.densities:
         raise ValueError('the basis densities do not match the model parameters')
-    Ts = []
-    for t in model.structure.terms:
+    terms = model.structure.terms
+    held = [k for k, t in enumerate(terms) if isinstance(t, ZohTerm)]
+    Ts: list[FloatArray | None] = [None] * len(terms)
+    for k, t in enumerate(terms):
+        if k in held:
+            continue
         variables, points = _rule_for(t, pc, model.names)
 
         def g(x: FloatArray, t: DependenceTerm = t) -> FloatArray:
             return t.evaluate(x, model.names)
 
-        G = pc.project(g, variables, points)
+        Ts[k] = pc.project(g, variables, points)
+    if held:
+        for k, G in zip(held, _held_projections([terms[k] for k in held], pc, model.names),
+                        strict=True):
+            Ts[k] = G
+    out = []
+    for t, G in zip(terms, Ts, strict=True):
+        assert G is not None
         if not np.all(np.isfinite(G)):
             raise ValueError(f'the term {t.label} is not finite at a quadrature node')
         # Entries that are zero in exact arithmetic come out as rounding noise
         # (~1e-17); left in, they make near-empty LMI rows that upset solvers'
         # equilibration.
         G[np.abs(G) < 64 * np.finfo(float).eps * max(np.abs(G).max(), 1e-300)] = 0.0
-        Ts.append(G)
-    return GalerkinModel(model=model, pc=pc, T=tuple(Ts))
+        out.append(G)
+    return GalerkinModel(model=model, pc=pc, T=tuple(out))
+
+
+def _held_projections(terms: list[DependenceTerm], pc: PolynomialChaos,
+                      names: tuple[str, ...]) -> list[FloatArray]:
+    """Project the entries of a zero-order-hold plant by Gauss rules grown until converged.
+
+    The entries of ``expm([[A, B], [0, 0]] T)`` are entire functions of Δ, so Gauss
+    rules converge geometrically. The rule: ``p + 1 + e`` points per parameter with
+    e = 8, 16, 32, ...; stop when every Galerkin matrix changes by at most
+    ``HELD_RTOL`` of the largest entry between two rules (or when the next rule would
+    exceed ``NONPOLYNOMIAL_NODES`` nodes, keeping the last).
+    """
+    variables = list(terms[0].variables)  # type: ignore[attr-defined]
+    if not variables:
+        return [np.zeros((pc.size, pc.size)) for _ in terms]
+
+    def project(extra: int) -> list[FloatArray]:
+        points = [pc.order + 1 + extra] * len(variables)
+        return [pc.project(lambda x, t=t: t.evaluate(x, names), variables, points)
+                for t in terms]
+
+    extra = 8
+    last = project(extra)
+    while (pc.order + 1 + 2 * extra) ** len(variables) <= NONPOLYNOMIAL_NODES:
+        extra *= 2
+        now = project(extra)
+        scale = max(max(float(np.abs(G).max()) for G in now), 1e-300)
+        change = max(float(np.abs(a - b).max()) for a, b in zip(now, last, strict=True))
+        last = now
+        if change <= HELD_RTOL * scale:
+            break
+    return last

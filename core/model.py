@@ -8,6 +8,14 @@ expressions of A(Δ) and B(Δ), and the cost weights Q and R. Its
 
 where each ``g_k`` is a monomial of the parameters, or a non-polynomial entry
 expression. The model is *affine* when every ``g_k`` is a single parameter.
+
+A model is continuous-time (``sample_time`` 0, x' = A x + B u) or discrete-time
+(``sample_time`` T > 0, x_{k+1} = A x_k + B u_k). A discrete model either gives
+A and B as A_d and B_d (``model.sample_time`` in a model file), or holds a
+continuous one by zero-order hold (:meth:`UncertainModel.held`,
+:mod:`pc_robust_ros.core.zoh`): then ``A`` and ``B`` stay the continuous
+expressions and :attr:`~UncertainModel.structure` and
+:meth:`~UncertainModel.matrices` give the held plant.
 """
 
 from __future__ import annotations
@@ -16,7 +24,7 @@ import hashlib
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
 
@@ -170,6 +178,11 @@ class UncertainModel:
         Names of the states and inputs.
     source
         The flat model parameters the model was read from (for hashing and reports).
+    sample_time
+        0: continuous time. T > 0: discrete time with period T seconds.
+    hold
+        With ``sample_time`` > 0: A and B are continuous and the plant is their
+        zero-order hold over T (see :meth:`held`); otherwise they are A_d and B_d.
     """
 
     parameters: tuple[RandomParameter, ...]
@@ -180,9 +193,18 @@ class UncertainModel:
     states: tuple[str, ...]
     inputs: tuple[str, ...]
     source: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    sample_time: float = 0.0
+    hold: bool = False
 
     def __post_init__(self) -> None:
         n, m = len(self.states), len(self.inputs)
+        T = self.sample_time
+        if isinstance(T, bool) or not isinstance(T, (int, float)) or not math.isfinite(T) \
+                or T < 0:
+            raise ModelError(f'model.sample_time must be a number of seconds >= 0, got {T!r}')
+        object.__setattr__(self, 'sample_time', float(T))
+        if self.hold and T <= 0:
+            raise ModelError('a zero-order hold needs a sample time > 0')
         if n < 1 or m < 1:
             raise ModelError(f'model needs at least one state and one input, got n={n}, m={m}')
         if len(self.A) != n or any(len(r) != n for r in self.A):
@@ -264,6 +286,40 @@ class UncertainModel:
             Q=_check_model_shape(Q, n, n, 'Q'), R=_check_model_shape(R, m, m, 'R'),
             states=states, inputs=inputs)
 
+    # -- time -----------------------------------------------------------------
+    @property
+    def discrete(self) -> bool:
+        """Return True for a discrete-time model (``sample_time`` > 0)."""
+        return self.sample_time > 0
+
+    def held(self, sample_time: float) -> UncertainModel:
+        """Return the discrete-time model a sampled controller of period T sees.
+
+        A continuous model is held by zero-order hold over ``sample_time``; a
+        discrete model is returned as it is when its period is ``sample_time``.
+
+        Raises
+        ------
+        ModelError
+            For a sample time that is not > 0, or a discrete model of another period.
+        """
+        T = sample_time
+        if isinstance(T, bool) or not isinstance(T, (int, float)) or not math.isfinite(T) \
+                or T <= 0:
+            raise ModelError(f'sample_time must be a number of seconds > 0, got {T!r}')
+        if self.discrete:
+            if abs(self.sample_time - T) > 1e-12 * max(T, self.sample_time):
+                raise ModelError(
+                    f'the model is discrete-time with sample time {self.sample_time:g} s; '
+                    f'it cannot be designed at sample time {T:g} s (give the continuous '
+                    'model to discretise it)')
+            return self
+        return replace(self, sample_time=float(T), hold=True)
+
+    def continuous_model(self) -> UncertainModel:
+        """Return the continuous model a held model discretises (self otherwise)."""
+        return replace(self, sample_time=0.0, hold=False) if self.hold else self
+
     # -- sizes --------------------------------------------------------------
     @property
     def n(self) -> int:
@@ -299,6 +355,10 @@ class UncertainModel:
     @cached_property
     def structure(self) -> Structure:
         """Return the split of A(Δ), B(Δ) into constant and Δ-dependent terms."""
+        if self.hold:
+            from .zoh import zoh_structure
+
+            return zoh_structure(self.continuous_model(), self.sample_time)
         n, m, names = self.n, self.m, self.names
         A0, B0 = np.zeros((n, n)), np.zeros((n, m))
         terms: dict[Any, dict[str, Any]] = {}
@@ -351,6 +411,10 @@ class UncertainModel:
             If an entry is not finite at one of the points.
         """
         pts = np.asarray(points, dtype=float).reshape(-1, self.d)
+        if self.hold:
+            from .zoh import zoh
+
+            return zoh(*self.continuous_model().matrices(pts), self.sample_time)
         s = self.structure
         A, B = s.matrices(s.coefficients(pts, self.names))
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
@@ -386,8 +450,15 @@ class UncertainModel:
     # -- identity -------------------------------------------------------------
     def to_parameters(self) -> dict[str, Any]:
         """Return the flat ``model.*`` parameters that describe this model."""
-        if self.source:
-            return dict(self.source)
+        out = dict(self.source) if self.source else self._own_parameters()
+        if self.hold:
+            # Not a model key: a held model is the continuous model plus the hold.
+            out['zero_order_hold.sample_time'] = self.sample_time
+        elif self.discrete:
+            out['model.sample_time'] = self.sample_time
+        return out
+
+    def _own_parameters(self) -> dict[str, Any]:
         return {
             'model.states': list(self.states),
             'model.inputs': list(self.inputs),
@@ -407,7 +478,10 @@ class UncertainModel:
 
     def summary(self) -> str:
         """Return a human-readable description of the model."""
-        lines = [f'states ({self.n}): {", ".join(self.states)}',
+        time = ('continuous time' if not self.discrete else
+                f'zero-order hold of the continuous model over T = {self.sample_time:g} s'
+                if self.hold else f'discrete time, sample time {self.sample_time:g} s')
+        lines = [f'time: {time}', f'states ({self.n}): {", ".join(self.states)}',
                  f'inputs ({self.m}): {", ".join(self.inputs)}',
                  f'random parameters ({self.d}):']
         for p in self.parameters:

@@ -35,7 +35,7 @@ from typing import Any
 from pc_robust_ros.core.densities import parse_density
 from pc_robust_ros.core.model import RandomParameter, UncertainModel, check_shape, parse_matrix
 
-from .ros_yaml import ConfigError, read_parameters
+from .ros_yaml import ConfigError, parse_ros_scalar, read_parameters
 from .share import default_params_file
 
 __all__ = ['MODEL_KEYS', 'REQUIRED_MODEL_KEYS', 'model_parameters', 'model_from_parameters',
@@ -57,9 +57,12 @@ MODEL_KEYS: dict[str, tuple[str, str]] = {
     'model.Q': ('double_array', 'state weight, n*n, row-major, symmetric positive semidefinite'),
     'model.R': ('double_array', 'input weight, m*m, row-major, symmetric positive definite'),
     'model.description': ('string', 'free text (optional)'),
+    'model.sample_time': ('double', 'optional: > 0 marks A and B as the discrete-time A_d, B_d '
+                          'of period T seconds (default 0: continuous time)'),
 }
-#: Every model key but the optional description.
-REQUIRED_MODEL_KEYS = tuple(k for k in MODEL_KEYS if k != 'model.description')
+#: Every model key but the optional ones.
+REQUIRED_MODEL_KEYS = tuple(k for k in MODEL_KEYS
+                            if k not in ('model.description', 'model.sample_time'))
 
 
 def model_parameters(params: Mapping[str, Any]) -> dict[str, Any]:
@@ -145,10 +148,17 @@ def model_from_parameters(params: Mapping[str, Any]) -> UncertainModel:
     try:
         Q = check_shape(_numbers(mp, 'model.Q'), n, n, 'model.Q')
         R = check_shape(_numbers(mp, 'model.R'), m, m, 'model.R')
+        T = mp.get('model.sample_time', '')
+        if isinstance(T, str):
+            # '' is unset (as a node declares it); tools that go through PyYAML send '0.1'.
+            T = 0.0 if T.strip() == '' else parse_ros_scalar(T)
+        if isinstance(T, int) and not isinstance(T, bool):
+            T = float(T)
         return UncertainModel(
             parameters=tuple(parameters), A=mats['model.A'], B=mats['model.B'], Q=Q, R=R,
             states=tuple(states), inputs=tuple(inputs),
-            source={k: mp[k] for k in sorted(mp)},
+            source={k: mp[k] for k in sorted(mp) if k != 'model.sample_time'},
+            sample_time=T,
         )
     except ConfigError:
         raise
