@@ -7,6 +7,8 @@ mcap or dask (a test checks it). The main entry points:
 - :class:`UncertainModel` (``from_arrays`` for affine models given as matrices);
 - :func:`pc_lqr`, :func:`mc_lqr`, :func:`worst_case_lqr`: Theorem 3, u = K x;
 - :func:`ems_decay_rate` (:func:`analyze`): Theorem 1 for a given gain;
+- :func:`pc_dlqr`, :func:`mc_dlqr`, :func:`worst_case_dlqr`, :func:`ems_decay_factor`:
+  the same in discrete time, for a controller sampled every T seconds;
 - :func:`synthesize`: the general entry point (Theorems 2 and 3, every option);
 - :func:`generate_expansion` and :func:`galerkin`: PC bases and projections.
 
@@ -17,7 +19,16 @@ from .decay import analyze
 from .densities import Beta, Density, Gamma, Normal, Tabulated, TruncatedNormal, Uniform
 from .errors import ModelError, PcRobustError, SynthesisError
 from .galerkin import GalerkinModel, galerkin
-from .lqr import ems_decay_rate, mc_lqr, pc_lqr, worst_case_lqr
+from .lqr import (
+    ems_decay_factor,
+    ems_decay_rate,
+    mc_dlqr,
+    mc_lqr,
+    pc_dlqr,
+    pc_lqr,
+    worst_case_dlqr,
+    worst_case_lqr,
+)
 from .model import UncertainModel
 from .names import Formulation, Method, Objective, Status, Truncation
 from .pc import PolynomialChaos, gauss_rule, generate_expansion
@@ -32,4 +43,5 @@ __all__ = [
     'PolynomialChaos', 'gauss_rule', 'generate_expansion',
     'SynthesisResult', 'analyze', 'synthesize',
     'pc_lqr', 'mc_lqr', 'worst_case_lqr', 'ems_decay_rate',
+    'pc_dlqr', 'mc_dlqr', 'worst_case_dlqr', 'ems_decay_factor',
 ]

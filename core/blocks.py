@@ -16,6 +16,14 @@ Because 𝒴 and 𝒲 repeat one (Y, W) in every block, the quadratic terms
 ``Z ⪰ YQY + WᵀRW`` (exact), so each node block is ``Sym(A_j Y + B_j W) + αY + Z ⪯ 0``
 of size n, and the coupled Galerkin block is ``Sym(Ā𝒴 + B̄𝒲) + I ⊗ (αY + Z) ⪯ 0``.
 The square-root factors (``Y Q^½``, not ``-Q^-1``) keep the blocks well conditioned.
+
+In discrete time (x⁺ = A x + B u, sample time T) Theorem 3 reads
+``Y ⪰ (A Y + B W)ᵀ Y^-1 (A Y + B W) + Y Q Y + Wᵀ R W`` on the Galerkin system, the
+4 x 4 Schur form with 𝒴, Ā𝒴 + B̄𝒲, 𝒴Q̄^½ and 𝒲ᵀR̄^½. The same shared Z takes the
+quadratic terms, so each node block is ``[[ρ² Y - Z, (A_j Y + B_j W)ᵀ], [A_j Y + B_j W,
+Y]] ⪰ 0`` of size 2n, where ρ² = exp(-alpha T) makes E[xᵀPx] shrink by at least
+ρ² a step (ρ = 1 without a decay rate), and the coupled block is the same with Ā,
+B̄, I ⊗ Y and I ⊗ (ρ² Y - Z), of size 2 (N + 1) n.
 """
 
 from __future__ import annotations
@@ -31,7 +39,8 @@ from .scaling import Scaling
 from .sdp import BlockGroup, sym_basis
 
 __all__ = ['Layout', 'node_blocks', 'galerkin_block', 'dense_block', 'cost_block',
-           'psd_block', 'inverse_block', 'objective_vector', 'galerkin_in']
+           'psd_block', 'inverse_block', 'objective_vector', 'galerkin_in',
+           'discrete_node_blocks', 'discrete_galerkin_block']
 
 FloatArray = NDArray[np.float64]
 
@@ -201,3 +210,45 @@ def dense_block(V: Layout, gal: GalerkinModel, sc: Scaling, alpha: float) -> Blo
     # decomposition: 0.03-0.2 s for the F-16 at orders 2-5, where the active-subspace
     # rounds took 1.5-2.3 s; docs/numerics.md §8).
     return BlockGroup(F0, F[None], 'dense')
+
+
+def _discrete_blocks(V: Layout, Az: FloatArray, Bz: FloatArray, EY: FloatArray,
+                     EW: FloatArray, rho2: float, with_z: bool) -> FloatArray:
+    """Return the coefficients of ``-[[ρ²𝒴 - 𝒵, (Ā𝒴 + B̄𝒲)ᵀ], [Ā𝒴 + B̄𝒲, 𝒴]] ⪯ 0`` per batch."""
+    J, a = Az.shape[0], Az.shape[1]
+    F = np.zeros((J, V.n, 2 * a, 2 * a))
+    AE = np.einsum('jik,vkl->jvil', Az, EY)
+    BE = np.einsum('jik,vkl->jvil', Bz, EW)
+    y, w = V.slices['y'], V.slices['w']
+    F[:, y, :a, :a] = -rho2 * EY
+    F[:, y, a:, a:] = -EY
+    F[:, y, a:, :a] = -AE
+    F[:, y, :a, a:] = -AE.transpose(0, 1, 3, 2)
+    F[:, w, a:, :a] = -BE
+    F[:, w, :a, a:] = -BE.transpose(0, 1, 3, 2)
+    if with_z:
+        F[:, V.slices['z'], :a, :a] = EY
+    return F
+
+
+def discrete_node_blocks(V: Layout, Az: FloatArray, Bz: FloatArray, rho2: float,
+                         with_z: bool) -> BlockGroup:
+    """Return ``[[ρ² Y - Z, (A_j Y + B_j W)ᵀ], [A_j Y + B_j W, Y]] ⪰ 0`` at every point j."""
+    J, n, m = Bz.shape
+    F = _discrete_blocks(V, Az, Bz, sym_basis(n), w_basis(m, n), rho2, with_z)
+    return BlockGroup(np.zeros((J, 2 * n, 2 * n)), F, 'nodes')
+
+
+def discrete_galerkin_block(V: Layout, gal: GalerkinModel, sc: Scaling, rho2: float,
+                            with_z: bool) -> BlockGroup:
+    """Return the coupled discrete LMI on the Galerkin system, 𝒴 = I ⊗ Y (z-coords)."""
+    N1, n, m = gal.terms, gal.model.n, gal.model.m
+    Az, Bz = galerkin_in(gal, sc)
+    EY, EW = _repeated_bases(N1, n, m)
+    F = _discrete_blocks(V, Az[None], Bz[None], EY, EW, rho2, with_z)
+    a = N1 * n
+    # The mean's rows (basis term 0) in both halves bound the program on their own.
+    seed = np.zeros((2 * a, 2 * n))
+    seed[:n, :n] = np.eye(n)
+    seed[a:a + n, n:] = np.eye(n)
+    return BlockGroup(np.zeros((1, 2 * a, 2 * a)), F, 'galerkin', seed=seed)

@@ -8,10 +8,17 @@ For u = K x, bisection on alpha over the feasibility of
 a generalised eigenvalue problem in P. It is posed in the coordinates of the
 nominal closed loop's Lyapunov function, which balance the F-16 problem as the
 Riccati coordinates balance synthesis.
+
+In discrete time the bisection is on ρ in [max spectral radius, 1):
+
+    [[ρ² P, A_clᵀ P], [P A_cl, P]] ⪰ 0   (A_clᵀ P A_cl ⪯ ρ² P, by a Schur complement),
+
+and the result's ``alpha`` is the per-second rate -2 ln(ρ) / T (``rho`` gives ρ).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -26,9 +33,15 @@ from .result import SynthesisResult
 from .scaling import msqrt
 from .sdp import SDP, BlockGroup, SolveOutcome, sym_basis, sym_from_coords
 from .solvers import check_solver, solve_sdp
-from .synthesis import check_order, check_samples, galerkin_closed_loop, region_of
+from .synthesis import (
+    check_order,
+    check_samples,
+    galerkin_closed_loop,
+    region_of,
+    with_sample_time,
+)
 from .theorems import BISECTION_RTOL
-from .verify import verify_gain
+from .verify import stability_measure, verify_gain
 
 __all__ = ['analyze']
 
@@ -36,7 +49,7 @@ __all__ = ['analyze']
 def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5,
             truncation: str = 'total', samples: int = 200, seed: int = 0,
             formulation: str = 'auto', reduce: bool = True, solver: str = 'auto',
-            scenario_beta: float = 1e-6) -> SynthesisResult:
+            scenario_beta: float = 1e-6, sample_time: float = 0.0) -> SynthesisResult:
     """Certify EMS stability of u = Kx with the largest decay rate alpha (Theorem 1, a GEVP).
 
     Parameters
@@ -47,6 +60,9 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
         The gain, m x n (u = K x).
     method, order, truncation, samples, seed, formulation, reduce, solver, scenario_beta
         As for :func:`~pc_robust_ros.core.synthesis.synthesize`.
+    sample_time
+        0: the model's own time. T > 0: the gain as a sampled controller of period T
+        (zero-order hold), certified in discrete time.
 
     Returns
     -------
@@ -55,6 +71,7 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
         status ``infeasible`` when no alpha >= 0 can be certified.
     """
     K = check_shape(K, model.m, model.n, 'K')
+    model = with_sample_time(model, sample_time)
     method_ = choice(Method, method, 'method')
     formulation_ = choice(Formulation, formulation, 'formulation')
     if formulation_ is Formulation.DENSE:
@@ -72,14 +89,16 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
     else:
         assert problem.gal is not None
         Acl = galerkin_closed_loop(problem.gal, K)[None]
-    eig_max = float(np.linalg.eigvals(Acl).real.max())
+    discrete = model.discrete
+    eig_max = float(stability_measure(Acl, discrete).max())
     # Coordinates from the nominal closed loop's Lyapunov function.
     A0, B0 = model.nominal()
     Acl0 = A0 + B0 @ K
     L = np.eye(n)
-    if np.linalg.eigvals(Acl0).real.max() < 0:
-        Pk = sla.solve_continuous_lyapunov(Acl0.T, -(model.Q + K.T @ model.R @ K + 1e-9 *
-                                                     np.eye(n)))
+    QK = model.Q + K.T @ model.R @ K + 1e-9 * np.eye(n)
+    if stability_measure(Acl0[None], discrete)[0] < (1.0 if discrete else 0.0):
+        Pk = (sla.solve_discrete_lyapunov(Acl0.T, QK) if discrete else
+              sla.solve_continuous_lyapunov(Acl0.T, -QK))
         Pk = 0.5 * (Pk + Pk.T)
         if np.linalg.eigvalsh(Pk).min() > 0:
             L = msqrt(Pk, -0.5)
@@ -88,16 +107,35 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
     Lb = np.kron(np.eye(big // n), L)
     Acl_z = np.linalg.inv(Lb) @ Acl @ Lb
     V = Layout(p=n * (n + 1) // 2, t=1)
+    coupled = problem.points is None
     E = sym_basis(n)
     Eb = np.stack([np.kron(np.eye(big // n), e) for e in E])
 
     def build(alpha: float) -> SDP:
+        """Return the program at decay rate alpha (ρ = alpha in discrete time)."""
         J = Acl_z.shape[0]
-        F = np.zeros((J, V.n, big, big))
-        AtE = np.einsum('jki,vkl->jvil', Acl_z, Eb)  # A^T E
-        F[:, V.slices['p']] = AtE + AtE.transpose(0, 1, 3, 2) + alpha * Eb
-        F[:, V.slices['t']] = -np.eye(big)
-        g1 = BlockGroup(np.zeros((J, big, big)), F, 'nodes')
+        if discrete:
+            # -[[ρ² P, A_clᵀ P], [P A_cl, P]] - t I ⪯ 0, feasible when t < 0.
+            F = np.zeros((J, V.n, 2 * big, 2 * big))
+            PA = np.einsum('vik,jkl->jvil', Eb, Acl_z)  # P A_cl
+            F[:, V.slices['p'], :big, :big] = -alpha ** 2 * Eb
+            F[:, V.slices['p'], big:, big:] = -Eb
+            F[:, V.slices['p'], big:, :big] = -PA
+            F[:, V.slices['p'], :big, big:] = -PA.transpose(0, 1, 3, 2)
+            F[:, V.slices['t']] = -np.eye(2 * big)
+            seed = None
+            if coupled:
+                seed = np.zeros((2 * big, 2 * n))
+                seed[:n, :n] = seed[big:big + n, n:] = np.eye(n)
+            g1 = BlockGroup(np.zeros((J, 2 * big, 2 * big)), F, 'nodes', seed=seed)
+        else:
+            F = np.zeros((J, V.n, big, big))
+            AtE = np.einsum('jki,vkl->jvil', Acl_z, Eb)  # A^T E
+            F[:, V.slices['p']] = AtE + AtE.transpose(0, 1, 3, 2) + alpha * Eb
+            F[:, V.slices['t']] = -np.eye(big)
+            # A coupled block is solved on an active subspace from the mean's rows.
+            g1 = BlockGroup(np.zeros((J, big, big)), F, 'nodes',
+                            seed=np.eye(big)[:, :n] if coupled else None)
         g2 = BlockGroup(np.zeros((1, n, n)), V.coef('p', -E)[None], 'P >= 0')
         Eq = np.zeros((1, V.n))
         Eq[0, V.slices['p']] = np.einsum('vaa->v', E)
@@ -124,33 +162,58 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
         solves += 1
         return bool(out.ok and out.x is not None and out.x[V.slices['t']][0] < -1e-9), out, sdp
 
-    hi = -2.0 * eig_max
-    ok0, out0, sdp0 = feasible(0.0) if hi > 0 else (False, None, build(0.0))
+    if discrete:
+        # Bisection on ρ, from the spectral radius (a lower bound) to 1.
+        start, hi = 1.0, 1.0
+        stable = eig_max < 1
+    else:
+        start, hi = 0.0, -2.0 * eig_max
+        stable = hi > 0
+    ok0, out0, sdp0 = feasible(start) if stable else (False, None, build(start))
     blocks = blocks_info(sdp0, problem, model)
     notes = list(problem.notes)
     if not ok0:
         where = 'at a block' if problem.points is not None else 'for the Galerkin system'
-        reason = (f'infeasible: A + BK is not Hurwitz {where} (max Re λ = {eig_max:.4g})'
-                  if hi <= 0 else 'infeasible: no common P certifies EMS stability')
+        unstable = (f'A + BK is not Schur stable {where} (max |λ| = {eig_max:.4g})'
+                    if discrete else f'A + BK is not Hurwitz {where} (max Re λ = {eig_max:.4g})')
+        reason = (f'infeasible: {unstable}' if not stable
+                  else 'infeasible: no common P certifies EMS stability')
         return SynthesisResult(K=K, P=None, Y=None, W=None, trace_y=None, p_norm=None,
                                alpha=None, status=Status.INFEASIBLE,
                                reason='; '.join(notes + [reason]), solver='clarabel',
                                solve_time_s=total, blocks=blocks,
-                               verification=verify_gain(model, K), scenario_epsilon=eps, **base)
-    lo, best = 0.0, out0
-    while hi - lo > BISECTION_RTOL * hi:
-        mid = 0.5 * (lo + hi)
-        ok, out, _ = feasible(mid)
-        if ok:
-            lo, best = mid, out
-        else:
-            hi = mid
+                               verification=verify_gain(model, K), scenario_epsilon=eps,
+                               sample_time=model.sample_time, **base)
+    if discrete:
+        # Feasible at ρ = 1 (hi); the smallest feasible ρ lies in [spectral radius, 1].
+        lo, hi, best = eig_max, 1.0, out0
+        while hi - lo > BISECTION_RTOL * hi:
+            mid = 0.5 * (lo + hi)
+            ok, out, _ = feasible(mid)
+            if ok:
+                hi, best = mid, out
+            else:
+                lo = mid
+        rho = hi
+        lo, hi = -2.0 * math.log(rho) / model.sample_time, -2.0 * math.log(max(lo, 1e-300)) \
+            / model.sample_time
+        level = rho
+    else:
+        lo, best = 0.0, out0
+        while hi - lo > BISECTION_RTOL * hi:
+            mid = 0.5 * (lo + hi)
+            ok, out, _ = feasible(mid)
+            if ok:
+                lo, best = mid, out
+            else:
+                hi = mid
+        level = lo
     assert best is not None and best.x is not None
     Pz = sym_from_coords(best.x[V.slices['p']], n)
     P = Li.T @ Pz @ Li
     P = 0.5 * (P + P.T)
     verification = verify_gain(model, K)
-    verification['lmi_residual'] = build(lo).max_eig(best.x)
+    verification['lmi_residual'] = build(level).max_eig(best.x)
     verification['bisection_solves'] = solves
     verification['alpha_upper_bound'] = hi
     if notes:
@@ -160,4 +223,4 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
         K=K, P=P, Y=None, W=None, trace_y=None, p_norm=float(np.linalg.norm(P, 2)), alpha=lo,
         status=Status.OPTIMAL, reason='; '.join(notes), solver=best.solver,
         solve_time_s=total, blocks=blocks, verification=verification, certified_region=region,
-        certified_mass=mass, scenario_epsilon=eps, **base)
+        certified_mass=mass, scenario_epsilon=eps, sample_time=model.sample_time, **base)

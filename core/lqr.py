@@ -1,5 +1,13 @@
 """The verbs a control engineer knows: pc_lqr, mc_lqr, worst_case_lqr, ems_decay_rate.
 
+And their discrete-time forms ``pc_dlqr``, ``mc_dlqr``, ``worst_case_dlqr`` and
+``ems_decay_factor``, beside them as python-control keeps ``dlqr`` beside ``lqr``:
+a sampled design is a different problem (its cost is a sum over steps and its
+decay a factor per step), so it gets its own verb with the sample time as a
+required argument rather than an option that is easy to forget. A continuous
+model is discretised by zero-order hold at that sample time; a discrete model
+(``model.sample_time`` > 0) must have that period.
+
 They follow python-control's ``lqr(A, B, Q, R)`` in spirit, for a plant whose
 matrices depend on random parameters: each designs (or certifies) one
 deterministic gain and returns the full
@@ -33,7 +41,8 @@ from .names import Method
 from .result import SynthesisResult
 from .synthesis import synthesize
 
-__all__ = ['pc_lqr', 'mc_lqr', 'worst_case_lqr', 'ems_decay_rate']
+__all__ = ['pc_lqr', 'mc_lqr', 'worst_case_lqr', 'ems_decay_rate', 'pc_dlqr', 'mc_dlqr',
+           'worst_case_dlqr', 'ems_decay_factor']
 
 
 def pc_lqr(model: UncertainModel, order: int = 5, **options: Any) -> SynthesisResult:
@@ -98,3 +107,73 @@ def ems_decay_rate(model: UncertainModel, K: Any, order: int = 5, **options: Any
         ``infeasible`` when no rate >= 0 can be certified.
     """
     return analyze(model, K, order=order, **options)
+
+
+def pc_dlqr(model: UncertainModel, sample_time: float, order: int = 5, **options: Any
+            ) -> SynthesisResult:
+    """Design the discrete-time polynomial-chaos optimal gain for a controller of period T.
+
+    Theorem 3 in discrete time: max tr Y subject to Y ⪰ (A_cl Y)ᵀ Y^-1 (A_cl Y) + Y Q Y
+    + Wᵀ R W on the Galerkin system, 𝒴 = I ⊗ Y, K = W Y^-1 (u_k = K x_k, held for T).
+
+    Parameters
+    ----------
+    model
+        The uncertain model: continuous (held by zero-order hold over T) or discrete
+        with period T.
+    sample_time
+        T in seconds, > 0.
+    order
+        The PC order p.
+    **options
+        As for :func:`pc_lqr`.
+
+    Returns
+    -------
+    SynthesisResult
+        ``sample_time`` T, ``rho`` (E[xᵀPx] shrinks by at least ρ² a step), ``K``, ...
+
+    Examples
+    --------
+    >>> from pc_robust_ros.params import load_model
+    >>> r = pc_dlqr(load_model(), 0.4, order=3)   # the F-16, sampled at 2.5 Hz
+    >>> r.status, r.verification['max_spectral_radius'] < 1
+    ('optimal', True)
+    """
+    return synthesize(model, Method.PC, order=order, sample_time=_positive(sample_time),
+                      **options)
+
+
+def mc_dlqr(model: UncertainModel, sample_time: float, samples: int = 200, seed: int = 0,
+            **options: Any) -> SynthesisResult:
+    """Design the discrete-time Monte-Carlo gain: the discrete LMI at each sampled plant."""
+    return synthesize(model, Method.MC, samples=samples, seed=seed,
+                      sample_time=_positive(sample_time), **options)
+
+
+def worst_case_dlqr(model: UncertainModel, sample_time: float, **options: Any
+                    ) -> SynthesisResult:
+    """Design the discrete-time worst-case gain.
+
+    Exact at the box's vertices for a model that is affine in discrete time; for a
+    zero-order-hold model (never affine in Δ) the LMI is imposed on a grid of the
+    box, which the result states.
+    """
+    return synthesize(model, Method.WORST_CASE, sample_time=_positive(sample_time), **options)
+
+
+def ems_decay_factor(model: UncertainModel, K: Any, sample_time: float, order: int = 5,
+                     **options: Any) -> SynthesisResult:
+    """Certify a sampled gain: the least ρ with E[x_{k+1}ᵀPx_{k+1}] ≤ ρ² E[x_kᵀPx_k].
+
+    Theorem 1 in discrete time (bisection on ρ). ``rho`` and ``alpha`` = -2 ln(ρ) / T
+    of the result give it; status ``infeasible`` when no ρ < 1 can be certified.
+    """
+    return analyze(model, K, order=order, sample_time=_positive(sample_time), **options)
+
+
+def _positive(sample_time: Any) -> float:
+    if isinstance(sample_time, bool) or not isinstance(sample_time, (int, float)) or \
+            not sample_time > 0 or sample_time == float('inf'):
+        raise ValueError(f'sample_time must be a number of seconds > 0, got {sample_time!r}')
+    return float(sample_time)

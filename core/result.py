@@ -20,7 +20,7 @@ RESULT_KEYS = (
     'K', 'P', 'Y', 'W', 'trace_y', 'p_norm', 'alpha', 'status', 'reason', 'solver',
     'solve_time_s', 'n_variables', 'blocks', 'method', 'order', 'samples', 'seed',
     'formulation', 'verification', 'worst_case_gap', 'certified_region', 'certified_mass',
-    'scenario_epsilon',
+    'scenario_epsilon', 'sample_time', 'rho',
 )
 
 
@@ -28,10 +28,19 @@ def design_name(report: Any, *, for_path: bool = False) -> str | None:
     """Return the name of a design from its result (or report) dict, or None.
 
     ``PC order 5``, ``MC S=200 seed 0``, ``worst case``; with ``for_path``, the
-    same as a file-name part: ``pc_order5``, ``mc_S200_seed0``, ``worst_case``.
+    same as a file-name part: ``pc_order5``, ``mc_S200_seed0``, ``worst_case``. A
+    discrete-time design adds its sample time: ``PC order 5 T=0.4 s``, ``pc_order5_T0.4``.
     """
     if not report:
         return None
+    name = _method_name(report, for_path)
+    T = report.get('sample_time') or 0
+    if name is None or not T:
+        return name
+    return f'{name}_T{T:g}' if for_path else f'{name} T={T:g} s'
+
+
+def _method_name(report: Any, for_path: bool) -> str | None:
     try:
         method = Method(report.get('method'))
     except ValueError:
@@ -103,6 +112,10 @@ class SynthesisResult:
     certified_region, certified_mass, scenario_epsilon
         Where the certificate holds exactly, its probability, and for Monte-Carlo
         designs the scenario-theory violation bound.
+    sample_time
+        0 for a continuous-time design; T > 0 for a discrete-time one (u_k = K x_k,
+        held over T). Its decay rate ``alpha`` is then the per-second rate
+        -2 ln(rho) / T, with :attr:`rho` the certified factor per step.
     """
 
     K: FloatArray | None
@@ -128,6 +141,7 @@ class SynthesisResult:
     certified_region: dict[str, Any] = field(default_factory=dict)
     certified_mass: float | None = None
     scenario_epsilon: float | None = None
+    sample_time: float = 0.0
     #: Internal: the block points (coefficients g_k) that carry the certificate.
     points: FloatArray | None = field(default=None, repr=False, compare=False)
 
@@ -136,6 +150,13 @@ class SynthesisResult:
         """Return a result without a gain: ``status`` and why, with the posing ``fields``."""
         return cls(K=None, P=None, Y=None, W=None, trace_y=None, p_norm=None, alpha=None,
                    status=status, reason=reason, **fields)
+
+    @property
+    def rho(self) -> float | None:
+        """Return ρ < 1 with E[x_{k+1}ᵀPx_{k+1}] ≤ ρ² E[x_kᵀPx_k] (discrete time), else None."""
+        if not self.sample_time or self.alpha is None:
+            return None
+        return math.exp(-0.5 * self.alpha * self.sample_time)
 
     @property
     def ok(self) -> bool:

@@ -24,6 +24,7 @@ problem is well balanced:
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 from dataclasses import dataclass
 
@@ -35,7 +36,8 @@ from .errors import SynthesisError
 from .model import UncertainModel
 from .names import Objective
 
-__all__ = ['Scaling', 'msqrt', 'factor', 'check_stabilizable', 'nominal_riccati', 'scalings',
+__all__ = ['Scaling', 'msqrt', 'factor', 'check_stabilizable', 'nominal_riccati',
+           'nominal_cost', 'scalings',
            'recentred']
 
 FloatArray = NDArray[np.float64]
@@ -93,11 +95,15 @@ def factor(Q: FloatArray) -> FloatArray:
     return V[:, keep] * np.sqrt(w[keep])
 
 
-def check_stabilizable(A: FloatArray, B: FloatArray, where: str) -> None:
-    """Raise SynthesisError when (A, B) has an uncontrollable mode with Re >= 0 (PBH test)."""
+def check_stabilizable(A: FloatArray, B: FloatArray, where: str, discrete: bool = False
+                       ) -> None:
+    """Raise SynthesisError when (A, B) has an uncontrollable unstable mode (PBH test).
+
+    Unstable: Re λ >= 0 in continuous time, |λ| >= 1 in discrete time.
+    """
     n = A.shape[0]
     for lam in np.linalg.eigvals(A):
-        if lam.real >= -1e-12:
+        if (abs(lam) >= 1 - 1e-12) if discrete else (lam.real >= -1e-12):
             M = np.hstack([A - lam * np.eye(n), B.astype(complex)])
             s = np.linalg.svd(M, compute_uv=False)
             if s[-1] <= 1e-10 * max(s[0], 1.0):
@@ -106,8 +112,9 @@ def check_stabilizable(A: FloatArray, B: FloatArray, where: str) -> None:
                     'is not controllable, so no gain can stabilise it')
 
 
-def nominal_riccati(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray) -> FloatArray:
-    """Return the stabilising solution P of the continuous Riccati equation.
+def nominal_riccati(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray,
+                    discrete: bool = False) -> FloatArray:
+    """Return the stabilising solution P of the continuous (or discrete) Riccati equation.
 
     Q is regularised by 1e-9 of its largest entry, so that a semidefinite Q with
     an undetectable mode still gives a positive definite P.
@@ -119,14 +126,28 @@ def nominal_riccati(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray) 
     """
     n = A.shape[0]
     Qs = Q + 1e-9 * max(float(np.abs(Q).max()), 1e-12) * np.eye(n)
+    what = 'the nominal discrete Riccati equation' if discrete else 'the nominal Riccati equation'
+    solve = sla.solve_discrete_are if discrete else sla.solve_continuous_are
     try:
-        P = sla.solve_continuous_are(A, B, Qs, R)
+        P = solve(A, B, Qs, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise SynthesisError(f'the nominal Riccati equation has no stabilising solution: {exc}'
-                             ) from None
+        raise SynthesisError(f'{what} has no stabilising solution: {exc}') from None
     if not np.all(np.isfinite(P)) or np.linalg.eigvalsh(0.5 * (P + P.T)).min() <= 0:
-        raise SynthesisError('the nominal Riccati equation has no positive definite solution')
+        raise SynthesisError(f'{what} has no positive definite solution')
     return 0.5 * (P + P.T)
+
+
+def nominal_cost(model: UncertainModel, alpha: float = 0.0) -> FloatArray:
+    """Return the nominal LQR's P (continuous or discrete, as the model), decaying at alpha.
+
+    In discrete time a decay rate alpha scales the plant by exp(alpha T / 2), as it
+    shifts A by alpha / 2 in continuous time.
+    """
+    A0, B0 = model.nominal()
+    if model.discrete:
+        s = math.exp(0.5 * alpha * model.sample_time)
+        return nominal_riccati(s * A0, s * B0, model.Q, model.R, discrete=True)
+    return nominal_riccati(A0 + 0.5 * alpha * np.eye(model.n), B0, model.Q, model.R)
 
 
 _CACHE: OrderedDict[tuple[str, Objective, float], list[Scaling]] = OrderedDict()
@@ -152,6 +173,8 @@ def scalings(model: UncertainModel, objective: Objective, alpha: float = 0.0) ->
 
 
 def _compute(model: UncertainModel, objective: Objective, alpha: float) -> list[Scaling]:
+    if model.discrete:
+        return [_discrete_riccati(model, alpha)]
     A0, B0 = model.nominal()
     R = model.R
     try:
@@ -187,6 +210,16 @@ def _compute(model: UncertainModel, objective: Objective, alpha: float) -> list[
     # The geometric mean is derived for max tr Y; min tr P does better in the
     # Riccati coordinates (measured on the F-16, orders 1..20).
     return out + [riccati] if objective is Objective.TRACE_Y else [riccati] + out
+
+
+def _discrete_riccati(model: UncertainModel, alpha: float) -> Scaling:
+    """Return the nominal discrete Riccati coordinates (with the decay rate, else without)."""
+    try:
+        P0 = nominal_cost(model, alpha)
+    except SynthesisError:
+        P0 = nominal_cost(model, 0.0)
+    L = msqrt(P0, -0.5)
+    return Scaling('riccati', L, np.linalg.inv(L), msqrt(model.R, -0.5), L.T @ factor(model.Q))
 
 
 def recentred(sc: Scaling, Yz: FloatArray) -> Scaling | None:

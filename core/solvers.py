@@ -19,7 +19,7 @@ import scipy.sparse as sp
 
 from .names import Status
 from .sdp import SDP, SolveOutcome
-from .subspace import large_group, solve_on_subspace
+from .subspace import large_group, many_blocks, solve_on_points, solve_on_subspace
 
 __all__ = ['SOLVERS', 'CVXPY_PREFIX', 'solve_sdp', 'check_solver', 'cvxpy_solvers',
            'CHORDAL_MIN_SIZE', 'CVXPY_OPTIONS']
@@ -167,6 +167,13 @@ def solve_sdp(sdp: SDP, solver: str = 'clarabel', time_limit: float = 600.0,
     if backend is None:
         raise ValueError(f'solver must be one of {", ".join(SOLVERS)} or cvxpy:NAME, '
                          f'got {solver!r}')
+    if solver == 'clarabel' and large_group(sdp) is None and many_blocks(sdp) is not None:
+        # Many point blocks: on an active subset first, all of them when that does not end.
+        out = solve_on_points(sdp, [lambda p: backend(p, time_limit)], many_blocks(sdp))
+        if out is not None:
+            return out
+        full = backend(sdp, time_limit)
+        return replace(full, detail=f'{full.detail} (the active-subset rounds did not end)')
     index = large_group(sdp) if solver == 'clarabel' else None
     if index is None:
         return backend(sdp, time_limit)

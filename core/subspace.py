@@ -25,6 +25,13 @@ An infeasible relaxation proves the full program infeasible. Only a round that
 the solver reports optimal *and* that passes the full check is an answer; when
 the rounds run out, :func:`solve_on_subspace` says so and the caller solves the
 full program.
+
+The same cutting planes work over *blocks* (:func:`solve_on_points`): a design
+imposed on a dense grid of plants (the worst-case reference of a non-affine or
+zero-order-hold model: 401 blocks that lie along one smooth curve) has few active
+points, and its nearly identical blocks leave Clarabel at AlmostSolved when all
+are imposed at once. A spread subset is imposed instead, and the most violated
+blocks are added until every block holds.
 """
 
 from __future__ import annotations
@@ -40,7 +47,8 @@ from numpy.typing import NDArray
 from .names import Status
 from .sdp import SDP, BlockGroup, SolveOutcome
 
-__all__ = ['solve_on_subspace', 'large_group', 'SUBSPACE_MIN_SIZE', 'FEASIBILITY_TOL']
+__all__ = ['solve_on_subspace', 'large_group', 'SUBSPACE_MIN_SIZE', 'FEASIBILITY_TOL',
+           'solve_on_points', 'many_blocks', 'POINTS_MIN']
 
 FloatArray = NDArray[np.float64]
 
@@ -58,6 +66,12 @@ ADD = 1
 ROUNDS = 40
 #: Consecutive relaxations that the solver does not solve before it gives up.
 MISSES = 3
+#: Groups of more point blocks than this are imposed on an active subset of them.
+POINTS_MIN = 128
+#: Blocks of the first subset (spread evenly over the group).
+POINTS_START = 16
+#: Most violated blocks added per round.
+POINTS_ADD = 8
 
 
 def large_group(sdp: SDP) -> int | None:
@@ -114,11 +128,8 @@ def solve_on_subspace(sdp: SDP, solvers: Sequence[Callable[[SDP], SolveOutcome]]
         groups = list(sdp.groups)
         groups[index] = _compressed(g, U)
         relaxation = replace(sdp, groups=tuple(groups))
-        for solve in solvers:
-            out = solve(relaxation)
-            total += out.solve_time_s
-            if out.status in (Status.OPTIMAL, Status.INFEASIBLE):
-                break
+        out = _solve_relaxation(relaxation, solvers)
+        total += out.solve_time_s
         answered[out.solver] = answered.get(out.solver, 0) + 1
         if out.status is Status.INFEASIBLE:
             return replace(out, solve_time_s=total, detail=(
@@ -150,6 +161,21 @@ def solve_on_subspace(sdp: SDP, solvers: Sequence[Callable[[SDP], SolveOutcome]]
     return None
 
 
+def _solve_relaxation(relaxation: SDP, solvers: Sequence[Callable[[SDP], SolveOutcome]]
+                      ) -> SolveOutcome:
+    """Return the first answer (optimal or infeasible) of the solvers, else the last one.
+
+    Its solve time is that of every solver tried.
+    """
+    spent = 0.0
+    for solve in solvers:
+        out = solve(relaxation)
+        spent += out.solve_time_s
+        if out.status in (Status.OPTIMAL, Status.INFEASIBLE):
+            break
+    return replace(out, solve_time_s=spent)
+
+
 def _by(answered: dict[str, int]) -> str:
     if len(answered) <= 1:
         return ''
@@ -162,3 +188,57 @@ def _extend(U: FloatArray, new: FloatArray) -> FloatArray:
     Q, R = np.linalg.qr(new)
     keep = np.abs(np.diag(R)) > 1e-8
     return np.hstack([U, Q[:, keep]])
+
+
+def many_blocks(sdp: SDP) -> int | None:
+    """Return the index of the program's single group of more than POINTS_MIN blocks."""
+    hits = [i for i, g in enumerate(sdp.groups) if g.count > POINTS_MIN]
+    return hits[0] if len(hits) == 1 else None
+
+
+def solve_on_points(sdp: SDP, solvers: Sequence[Callable[[SDP], SolveOutcome]], index: int
+                    ) -> SolveOutcome | None:
+    """Solve ``sdp`` with the blocks of group ``index`` imposed on an active subset.
+
+    As :func:`solve_on_subspace`, with blocks for directions: optimal only when
+    every block of the group has ``λ_max <= FEASIBILITY_TOL * ||block||``; None
+    when the rounds ran out.
+    """
+    g = sdp.groups[index]
+    active = np.unique(np.linspace(0, g.count - 1, POINTS_START).round().astype(np.intp))
+    total = 0.0
+    misses = 0
+    for rounds in range(1, ROUNDS + 1):
+        groups = list(sdp.groups)
+        groups[index] = BlockGroup(g.F0[active], g.F[active], f'{g.label} on a subset')
+        relaxation = replace(sdp, groups=tuple(groups))
+        out = _solve_relaxation(relaxation, solvers)
+        total += out.solve_time_s
+        if out.status is Status.INFEASIBLE:
+            return replace(out, solve_time_s=total, detail=(
+                f'{out.detail}: infeasible on {active.size} of {g.count} blocks, so '
+                'infeasible on all'))
+        misses = 0 if out.status is Status.OPTIMAL else misses + 1
+        if out.x is None or misses >= MISSES:
+            return None
+        M = g.value(out.x)
+        M = 0.5 * (M + M.transpose(0, 2, 1))
+        lam = np.linalg.eigvalsh(M)
+        excess = lam[:, -1] / np.maximum(np.abs(lam).max(axis=1), 1e-300)
+        # A block outside the subset holds when it is violated no more than the solver's
+        # own accuracy leaves the imposed ones (or FEASIBILITY_TOL): the full program is
+        # then solved as accurately as the relaxation.
+        violated = np.flatnonzero(excess > max(FEASIBILITY_TOL, float(excess[active].max())))
+        if violated.size == 0 and out.status is Status.OPTIMAL:
+            return replace(out, solve_time_s=total,
+                           info={**out.info, 'rounds': float(rounds),
+                                 'active_blocks': float(active.size)},
+                           detail=(f'{out.detail} on {active.size} of {g.count} blocks, '
+                                   f'{rounds} rounds; every block holds (largest '
+                                   f'λ_max/||M|| = {excess.max():.1e})'))
+        worst = violated[np.argsort(excess[violated])[::-1][:POINTS_ADD]]
+        grown = np.union1d(active, worst)
+        if grown.size == active.size:
+            return None
+        active = grown
+    return None

@@ -46,12 +46,18 @@ from .names import Formulation, Lmi, Method, Objective, Status, Truncation, choi
 from .problem import Problem, blocks_info, pose
 from .region import PointSet, certified_region, scenario_epsilon
 from .result import SynthesisResult
-from .scaling import Scaling, check_stabilizable, msqrt
+from .scaling import Scaling, check_stabilizable
 from .solvers import check_solver
 from .theorems import Solved, decay_gain, max_decay_gain, optimal_gain
-from .verify import VerificationSet, sampled_certificate, verification_set, verify_gain
+from .verify import (
+    VerificationSet,
+    decay_rates,
+    sampled_certificate,
+    verification_set,
+    verify_gain,
+)
 
-__all__ = ['synthesize', 'CERTIFICATE_TOL', 'SINGULAR_Y', 'certified_alpha',
+__all__ = ['synthesize', 'CERTIFICATE_TOL', 'SINGULAR_Y', 'certified_alpha', 'with_sample_time',
            'galerkin_closed_loop', 'check_order', 'check_samples', 'region_of']
 
 FloatArray = NDArray[np.float64]
@@ -63,6 +69,21 @@ CERTIFICATE_TOL = 1e-7
 SINGULAR_Y = 1e-9
 #: Worst-case references kept per (model, objective, decay rate).
 _WORST_CASE_CACHE = 64
+
+
+def with_sample_time(model: UncertainModel, sample_time: Any) -> UncertainModel:
+    """Return the model a design at ``sample_time`` works on (0: the model as it is).
+
+    Raises
+    ------
+    ValueError
+        For a sample time that is not a number >= 0, or a discrete model of another
+        period (naming both).
+    """
+    if isinstance(sample_time, bool) or not isinstance(sample_time, (int, float, np.floating)) \
+            or not math.isfinite(sample_time) or sample_time < 0:
+        raise ValueError(f'sample_time must be a number of seconds >= 0, got {sample_time!r}')
+    return model.held(float(sample_time)) if sample_time > 0 else model
 
 
 def check_order(method: Method, order: Any) -> None:
@@ -77,11 +98,12 @@ def check_samples(method: Method, samples: Any) -> None:
         raise ValueError(f'samples must be an integer >= 1, got {samples!r}')
 
 
-def certified_alpha(P: FloatArray, Acl: FloatArray) -> float:
-    """Return the largest alpha with Acl^T P + P Acl + alpha P ⪯ 0 for every Acl in the batch."""
-    Ph = msqrt(P, -0.5)
-    S = Ph @ (Acl.transpose(0, 2, 1) @ P + P @ Acl) @ Ph
-    return float(-np.linalg.eigvalsh(0.5 * (S + S.transpose(0, 2, 1))).max())
+def certified_alpha(P: FloatArray, Acl: FloatArray, sample_time: float = 0.0) -> float:
+    """Return the largest alpha with Acl^T P + P Acl + alpha P ⪯ 0 for every Acl in the batch.
+
+    In discrete time (``sample_time`` T > 0): Acl^T P Acl ⪯ exp(-alpha T) P.
+    """
+    return float(decay_rates(P, Acl, sample_time).min())
 
 
 def galerkin_closed_loop(gal: GalerkinModel, K: FloatArray) -> FloatArray:
@@ -96,12 +118,20 @@ def _certificate_on_set(vset: VerificationSet, sc: Scaling, Yz: FloatArray, Wz: 
     Also returns the fraction of the set where the LMI holds.
     """
     lams = []
+    model = vset.model
+    Zc = Yz @ sc.Cz @ sc.Cz.T @ Yz + Wz.T @ Wz if lmi is Lmi.COST else 0.0 * Yz
     for A, B in vset.batches():
         AY = sc.A(A) @ Yz + sc.B(B) @ Wz
-        F = AY + AY.transpose(0, 2, 1) + alpha * Yz
-        if lmi is Lmi.COST:
-            YC = Yz @ sc.Cz
-            F = F + YC @ YC.T + Wz.T @ Wz
+        if model.discrete:
+            # -[[ρ² Y - Z, (AY + BW)ᵀ], [AY + BW, Y]] ⪯ 0 (blocks module docstring).
+            n = Yz.shape[0]
+            F = np.zeros((AY.shape[0], 2 * n, 2 * n))
+            F[:, :n, :n] = Zc - math.exp(-alpha * model.sample_time) * Yz
+            F[:, n:, n:] = -Yz
+            F[:, n:, :n] = -AY
+            F[:, :n, n:] = -AY.transpose(0, 2, 1)
+        else:
+            F = AY + AY.transpose(0, 2, 1) + alpha * Yz + Zc
         lams.append(np.linalg.eigvalsh(F).max(axis=1))
     lam = np.concatenate(lams)
     return float(lam.max()), float(np.mean(lam <= CERTIFICATE_TOL))
@@ -134,11 +164,14 @@ def _region(model: UncertainModel, problem: Problem, P: FloatArray, K: FloatArra
     design certifies the projected system only. What such a design certifies is
     then measured on a seeded sample of plants (:func:`sampled_certificate`).
     """
-    region, mass = region_of(model, problem)
-    if model.affine and region.get('kind') != 'nodes':
-        return region, mass
-    why = ('the dependence on Δ is not affine, so no hull of points covers a set of Δ'
-           if not model.affine else region['description'])
+    if model.affine:
+        region, mass = region_of(model, problem)
+        if region.get('kind') != 'nodes':
+            return region, mass
+        why = region['description']
+    else:
+        why = 'the dependence on Δ is not affine, so no hull of points covers a set of Δ'
+
     cert = sampled_certificate(model, P, K, alpha)
     return cert.region(why), cert.fraction
 
@@ -178,7 +211,7 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
                maximize_decay: bool = False, cost_bound: float = 10.0,
                formulation: str = 'auto', reduce: bool = True, solver: str = 'auto',
                scenario_beta: float = 1e-6, worst_case_reference: bool = True,
-               verify: bool = True) -> SynthesisResult:
+               sample_time: float = 0.0, verify: bool = True) -> SynthesisResult:
     """Design a state-feedback gain u = Kx that is EMS-stabilising for the random plant.
 
     The sign convention is u = K x (python-control's ``lqr`` returns K for u = -K x).
@@ -222,6 +255,13 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
         Confidence parameter of the scenario bound reported for ``'mc'``.
     worst_case_reference
         Also solve the worst-case design, to report ``worst_case_gap``.
+    sample_time
+        0 (default): design for the model's own time (continuous, or discrete at its
+        ``sample_time``). T > 0: a discrete-time design for a controller that samples
+        every T seconds and holds u = K x_k: a continuous model is discretised by
+        zero-order hold (:meth:`UncertainModel.held`); a discrete model must have
+        period T. In discrete time ``decay_rate`` alpha makes E[xᵀPx] shrink by
+        exp(-alpha T) a step, and the cost is Σ_k x_kᵀQx_k + u_kᵀRu_k.
     verify
         Check the gain over the support afterwards.
 
@@ -258,8 +298,12 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
     check_solver(solver)
     formulation_ = choice(Formulation, formulation, 'formulation')
     truncation_ = choice(Truncation, truncation, 'truncation')
+    model = with_sample_time(model, sample_time)
+    if model.discrete and formulation_ is Formulation.DENSE:
+        raise ValueError("formulation 'dense' is the continuous-time LMI as written; a "
+                         'discrete-time design uses auto, split or coupled')
     A0, B0 = model.nominal()
-    check_stabilizable(A0, B0, 'the mean of Δ')
+    check_stabilizable(A0, B0, 'the mean of Δ', discrete=model.discrete)
 
     problem = pose(model, method_, order=order, truncation=truncation_, samples=samples,
                    seed=seed, formulation=formulation_, theorem=theorem, reduce=reduce)
@@ -281,7 +325,8 @@ def _result(model: UncertainModel, problem: Problem, solved: Solved, *, order: i
     """Check the certificate of a solve, verify the gain, and describe it all."""
     att, alpha, method = solved.attempt, solved.alpha, problem.method
     notes = list(problem.notes) + list(solved.notes)
-    base = dict(method=method, order=order if method is Method.PC else None,
+    base = dict(sample_time=model.sample_time, method=method,
+                order=order if method is Method.PC else None,
                 samples=samples if method is Method.MC else None,
                 seed=seed if method is Method.MC else None, formulation=problem.formulation,
                 solver=att.solver_label(), n_variables=att.program.sdp.nvar,
@@ -316,12 +361,12 @@ def _result(model: UncertainModel, problem: Problem, solved: Solved, *, order: i
     # meet the request (and be > 0, EMS stability), or the certificate is not one.
     if problem.points is not None:
         Ab, Bb = model.structure.matrices(problem.points.g)
-        cert_alpha = certified_alpha(P, Ab + Bb @ K)
+        cert_alpha = certified_alpha(P, Ab + Bb @ K, model.sample_time)
     else:
         gal = problem.gal
         assert gal is not None
         cert_alpha = certified_alpha(np.kron(np.eye(gal.terms), P),
-                                     galerkin_closed_loop(gal, K)[None])
+                                     galerkin_closed_loop(gal, K)[None], model.sample_time)
     if not cert_alpha > max(alpha * (1 - 1e-6), 0.0):
         return SynthesisResult.failure(
             Status.FAILED, '; '.join(notes + [

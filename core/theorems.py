@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,8 @@ from .blocks import (
     Layout,
     cost_block,
     dense_block,
+    discrete_galerkin_block,
+    discrete_node_blocks,
     galerkin_block,
     inverse_block,
     node_blocks,
@@ -35,7 +38,7 @@ from .errors import SynthesisError
 from .model import UncertainModel
 from .names import Formulation, Lmi, Objective, Status
 from .problem import Problem
-from .scaling import Scaling, nominal_riccati, scalings
+from .scaling import Scaling, nominal_cost, scalings
 from .sdp import SDP, BlockGroup
 
 __all__ = ['Solved', 'theorem3_program', 'theorem2_program', 'optimal_gain', 'decay_gain',
@@ -78,6 +81,14 @@ class Solved:
 
 def _lmi_blocks(model: UncertainModel, problem: Problem, sc: Scaling, V: Layout, alpha: float,
                 with_z: bool) -> BlockGroup:
+    if model.discrete:
+        # E[xᵀPx] shrinks by exp(-alpha T) a step (blocks module docstring).
+        rho2 = math.exp(-alpha * model.sample_time)
+        if problem.formulation is Formulation.SPLIT:
+            A, B = model.structure.matrices(problem.points.g)  # type: ignore[union-attr]
+            return discrete_node_blocks(V, sc.A(A), sc.B(B), rho2, with_z=with_z)
+        return discrete_galerkin_block(V, problem.gal, sc, rho2,  # type: ignore[arg-type]
+                                       with_z=with_z)
     if problem.formulation is Formulation.SPLIT:
         A, B = model.structure.matrices(problem.points.g)  # type: ignore[union-attr]
         return node_blocks(V, sc.A(A), sc.B(B), alpha, with_z=with_z)
@@ -90,6 +101,9 @@ def theorem3_program(model: UncertainModel, problem: Problem, sc: Scaling,
     n, m = model.n, model.m
     nY = n * (n + 1) // 2
     dense = problem.formulation is Formulation.DENSE
+    if dense and model.discrete:
+        raise ValueError("formulation 'dense' is the continuous-time LMI as written; a "
+                         'discrete-time design uses auto, split or coupled')
     sizes = {'y': nY, 'w': m * n}
     if not dense:
         sizes['z'] = nY
@@ -184,8 +198,7 @@ def max_decay_gain(model: UncertainModel, problem: Problem, solver: str, cost_bo
 
     The bound is ``cost_bound`` times the nominal LQR's tr P.
     """
-    A0, B0 = model.nominal()
-    limit = cost_bound * float(np.trace(nominal_riccati(A0, B0, model.Q, model.R)))
+    limit = cost_bound * float(np.trace(nominal_cost(model)))
     first = _solve(model, problem, Objective.TRACE_P, 0.0, solver)
     if not (first.ok and first.trace_p() <= limit):
         return Solved(first, Objective.TRACE_P, Lmi.COST, 0.0)

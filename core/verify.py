@@ -22,9 +22,10 @@ from .model import UncertainModel
 from .pc import generate_expansion
 
 __all__ = ['VerificationSet', 'verification_points', 'verification_set', 'max_real_eig',
-           'lyapunov_solutions', 'expected_cost', 'verify_gain', 'SampledCertificate',
-           'sampled_certificate', 'clopper_pearson_lower', 'GRID_POINTS', 'SAMPLE_POINTS',
-           'SAMPLE_SEED', 'CERTIFICATE_SAMPLES', 'CERTIFICATE_SEED', 'CONFIDENCE']
+           'lyapunov_solutions', 'stein_solutions', 'decay_rates', 'stability_measure',
+           'expected_cost', 'verify_gain', 'SampledCertificate', 'sampled_certificate',
+           'clopper_pearson_lower', 'GRID_POINTS', 'SAMPLE_POINTS', 'SAMPLE_SEED',
+           'CERTIFICATE_SAMPLES', 'CERTIFICATE_SEED', 'CONFIDENCE']
 
 FloatArray = NDArray[np.float64]
 
@@ -80,6 +81,55 @@ def max_real_eig(model: UncertainModel, K: FloatArray, points: FloatArray) -> Fl
     return np.linalg.eigvals(model.closed_loop(K, points)).real.max(axis=1)
 
 
+def decay_rates(P: FloatArray, Acl: FloatArray, sample_time: float = 0.0) -> FloatArray:
+    """Return the decay rate of E[xᵀPx] that P certifies for each closed loop of a batch.
+
+    Continuous time: ``-λ_max(P^-½ (A_clᵀ P + P A_cl) P^-½)``. Discrete time (period
+    T): ``-ln(λ_max(P^-½ A_clᵀ P A_cl P^-½)) / T``, so that xᵀPx shrinks by at least
+    exp(-rate T) a step; the same units (1/s) as in continuous time.
+    """
+    w, V = np.linalg.eigh(0.5 * (P + P.T))
+    Ph = (V / np.sqrt(w)) @ V.T
+    if sample_time > 0:
+        S = Ph @ Acl.transpose(0, 2, 1) @ P @ Acl @ Ph
+        lam = np.linalg.eigvalsh(0.5 * (S + S.transpose(0, 2, 1))).max(axis=1)
+        with np.errstate(divide='ignore'):
+            return -np.log(np.maximum(lam, 0.0)) / sample_time
+    S = Ph @ (Acl.transpose(0, 2, 1) @ P + P @ Acl) @ Ph
+    return -np.linalg.eigvalsh(0.5 * (S + S.transpose(0, 2, 1))).max(axis=1)
+
+
+def stability_measure(Acl: FloatArray, discrete: bool) -> FloatArray:
+    """Return max Re λ (continuous) or the spectral radius (discrete) of each closed loop."""
+    lam = np.linalg.eigvals(Acl)
+    return np.abs(lam).max(axis=1) if discrete else lam.real.max(axis=1)
+
+
+def stein_solutions(Acl: FloatArray, QK: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Solve P = A^T P A + QK (the discrete Lyapunov, or Stein, equation) for each stable A.
+
+    Returns
+    -------
+    P, stable : numpy.ndarray
+        ``P`` of shape ``(q, n, n)`` (NaN where A is not Schur stable) and which A are.
+    """
+    q, n, _ = Acl.shape
+    P = np.full((q, n, n), math.nan)
+    stable = stability_measure(Acl, True) < 1
+    if not stable.any():
+        return P, stable
+    As = Acl[stable]
+    if n <= 12:
+        # vec(A^T P A) = (A^T ⊗ A^T) vec(P), row-major vec, batched.
+        At = As.transpose(0, 2, 1)
+        L = np.eye(n * n) - np.einsum('qij,qkl->qikjl', At, At).reshape(-1, n * n, n * n)
+        rhs = np.broadcast_to(QK.reshape(n * n), (As.shape[0], n * n))
+        P[stable] = np.linalg.solve(L, rhs[..., None])[..., 0].reshape(-1, n, n)
+    else:
+        P[stable] = np.stack([sla.solve_discrete_lyapunov(a.T, QK) for a in As])
+    return P, stable
+
+
 def lyapunov_solutions(Acl: FloatArray, QK: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Solve A^T P + P A + QK = 0 for each stable A of a batch.
 
@@ -111,7 +161,9 @@ def expected_cost(model: UncertainModel, K: FloatArray, nodes_per_dim: int | Non
                   ) -> tuple[float, str]:
     """Return E[tr P_Δ(K)], the expected cost for E[x0 x0^T] = I, and how it was computed.
 
-    ``P_Δ`` solves ``(A + BK)^T P + P (A + BK) + Q + K^T R K = 0`` at each Δ. The
+    ``P_Δ`` solves ``(A + BK)^T P + P (A + BK) + Q + K^T R K = 0`` at each Δ (in
+    discrete time ``P = (A + BK)^T P (A + BK) + Q + K^T R K``, the cost
+    ``Σ_k x_kᵀQx_k + u_kᵀRu_k``). The
     expectation uses a tensor Gauss rule of the model's density (64 nodes for
     one parameter). Infinite when the gain destabilises any quadrature node.
     """
@@ -126,7 +178,8 @@ def expected_cost(model: UncertainModel, K: FloatArray, nodes_per_dim: int | Non
     step = chunk_size(n ** 4 + 4 * n * n)
     traces = np.empty(nodes.shape[0])
     for i in range(0, nodes.shape[0], step):
-        P, stable = lyapunov_solutions(model.closed_loop(K, nodes[i:i + step]), QK)
+        solve = stein_solutions if model.discrete else lyapunov_solutions
+        P, stable = solve(model.closed_loop(K, nodes[i:i + step]), QK)
         traces[i:i + step] = np.where(stable, np.trace(np.nan_to_num(P), axis1=1, axis2=2),
                                       math.inf)
     how = f'Gauss quadrature, {nodes_per_dim} nodes per parameter ({nodes.shape[0]} in all)'
@@ -178,20 +231,23 @@ def verify_gain(model: UncertainModel, K: FloatArray, vset: VerificationSet | No
     Returns
     -------
     dict
-        ``max_real_eig`` (largest real part of the closed-loop eigenvalues),
-        ``argmax_delta`` (where), ``robustly_stable``, ``verification_set``,
+        ``max_real_eig`` (largest real part of the closed-loop eigenvalues; None in
+        discrete time), ``max_spectral_radius`` (discrete time; None in continuous
+        time), ``argmax_delta`` (where), ``robustly_stable``, ``verification_set``,
         ``expected_cost`` (E[tr P_Δ(K)]) and ``expected_cost_method``.
     """
     vset = vset if vset is not None else verification_set(model)
-    mre = np.concatenate([np.linalg.eigvals(A + B @ K).real.max(axis=1)
-                          for A, B in vset.batches()])
+    discrete = model.discrete
+    mre = np.concatenate([stability_measure(A + B @ K, discrete) for A, B in vset.batches()])
     i = int(np.argmax(mre))
     cost, how = expected_cost(model, K)
+    limit = 1.0 if discrete else 0.0
     return {
-        'max_real_eig': float(mre[i]),
+        'max_real_eig': None if discrete else float(mre[i]),
+        'max_spectral_radius': float(mre[i]) if discrete else None,
         'argmax_delta': vset.points[i].tolist(),
-        'robustly_stable': bool(mre[i] < 0),
-        'unstable_fraction': float(np.mean(mre >= 0)),
+        'robustly_stable': bool(mre[i] < limit),
+        'unstable_fraction': float(np.mean(mre >= limit)),
         'verification_set': vset.description,
         'expected_cost': cost,
         'expected_cost_method': how,
@@ -223,9 +279,10 @@ class SampledCertificate:
     Attributes
     ----------
     holds
-        Plants with ``A_cl^T P + P A_cl + alpha P ⪯ 0`` (the decay certificate).
+        Plants with ``A_cl^T P + P A_cl + alpha P ⪯ 0`` (the decay certificate; in
+        discrete time ``A_cl^T P A_cl ⪯ exp(-alpha T) P``).
     stable
-        Plants whose closed loop is Hurwitz.
+        Plants whose closed loop is stable (Hurwitz, or Schur in discrete time).
     samples, seed
         The sample: ``samples`` draws of Δ from the model's density with
         ``numpy.random.default_rng(seed)``.
@@ -238,6 +295,7 @@ class SampledCertificate:
     samples: int
     seed: int
     confidence: float
+    discrete: bool = False
 
     @property
     def fraction(self) -> float:
@@ -253,8 +311,9 @@ class SampledCertificate:
         """Return the certified region's description (see ``SynthesisResult``)."""
         return {
             'kind': 'sample',
-            'description': f'{why}; the plants of a seeded sample on which A_cl^T P + P A_cl '
-                           '+ alpha P ⪯ 0 holds',
+            'description': f'{why}; the plants of a seeded sample on which '
+                           + ('A_cl^T P A_cl ⪯ exp(-alpha T) P' if self.discrete else
+                              'A_cl^T P + P A_cl + alpha P ⪯ 0') + ' holds',
             'mass_method': (f'sample ({self.samples} plants, seed {self.seed:#x}); '
                             f'>= {self.lower_bound:.6g} at {self.confidence:g} confidence '
                             '(Clopper-Pearson)'),
@@ -272,20 +331,19 @@ def sampled_certificate(model: UncertainModel, P: FloatArray, K: FloatArray, alp
 
     The certificate holds at Δ when ``A_cl^T P + P A_cl + alpha P ⪯ 0`` with
     ``A_cl = A(Δ) + B(Δ) K``, i.e. when the decay rate it certifies there,
-    ``-λ_max(P^-½ (A_cl^T P + P A_cl) P^-½)``, is at least ``alpha`` (to 1e-9).
+    ``-λ_max(P^-½ (A_cl^T P + P A_cl) P^-½)`` (:func:`decay_rates`, which also
+    covers discrete time), is at least ``alpha`` (to 1e-9).
     """
     rng = np.random.default_rng(seed)
     delta = np.column_stack([p.density.sample(rng, samples) for p in model.parameters])
     n = model.n
-    w, V = np.linalg.eigh(0.5 * (P + P.T))
-    Ph = (V / np.sqrt(w)) @ V.T
     tol = 1e-9 * max(1.0, alpha)
     holds = stable = 0
     step = chunk_size(4 * n * n)
+    limit = 1.0 if model.discrete else 0.0
     for i in range(0, samples, step):
         Acl = model.closed_loop(K, delta[i:i + step])
-        S = Ph @ (Acl.transpose(0, 2, 1) @ P + P @ Acl) @ Ph
-        rate = -np.linalg.eigvalsh(0.5 * (S + S.transpose(0, 2, 1))).max(axis=1)
+        rate = decay_rates(P, Acl, model.sample_time)
         holds += int(np.sum(rate >= alpha - tol))
-        stable += int(np.sum(np.linalg.eigvals(Acl).real.max(axis=1) < 0))
-    return SampledCertificate(holds, stable, samples, seed, confidence)
+        stable += int(np.sum(stability_measure(Acl, model.discrete) < limit))
+    return SampledCertificate(holds, stable, samples, seed, confidence, model.discrete)
