@@ -10,6 +10,21 @@ matrix-vector product and carries no integration error. The inputs ``u = K x``
 are recorded with the states so that the cost ``∫ xᵀQx + uᵀRu dt`` can be
 evaluated offline (:func:`cost_integral`).
 
+With a controller sample time ``T > 0`` (a multiple ``N dt`` of the step, see
+:func:`hold_steps`) the gain is a sampled controller with zero-order hold: the
+state is read at ``t = jT``, ``u = K x(jT)`` is held until the next sample, and the
+continuous plant is integrated exactly between steps with the input held,
+
+    [Φ_s Γ_s] = the first n rows of expm([[A_s, B_s], [0, 0]] dt),
+    x_{k+1} = Φ_s x_k + Γ_s u_k,
+
+so a sampled run carries no integration error either (:func:`discretize_zoh`).
+A discrete-time model (``model.sample_time`` T_m > 0, A and B being A_d and B_d)
+has no behaviour between its samples: it is stepped at its own period, ``dt = T_m``,
+with ``u_k = K x_k`` (:func:`check_sampling`). A model that holds a continuous one
+(:meth:`~pc_robust_ros.core.model.UncertainModel.held`) is simulated as that
+continuous plant.
+
 A plant whose state grows past a threshold is *diverged*: it is flagged, the
 step is recorded, and its state is frozen at its last finite value, so that
 nothing downstream (messages, logs, plots) ever sees inf or NaN. Diverged
@@ -27,6 +42,7 @@ Examples
 >>> x0 = draw_initial_states(rng, 1000, model.n, mode='fixed', x0=np.ones(model.n))
 >>> res = simulate(model, K, deltas, x0, dt=0.01, steps=2000)
 >>> res.cost(model.Q, model.R)   # one value per plant
+>>> held = simulate(model, K, deltas, x0, dt=0.01, steps=2000, sample_time=0.1)  # ZOH
 """
 
 from __future__ import annotations
@@ -43,12 +59,16 @@ from .model import UncertainModel, check_shape
 __all__ = [
     'BatchSimulator',
     'SimulationResult',
+    'check_sampling',
     'closed_loop',
     'cost_integral',
     'discretize',
+    'discretize_zoh',
     'draw_deltas',
     'draw_initial_states',
     'expm_batched',
+    'hold_steps',
+    'sampled_loop_exponents',
     'simulate',
 ]
 
@@ -60,6 +80,13 @@ _trapezoid = getattr(np, 'trapezoid', None) or np.trapz
 #: Floor of the divergence scale, so that a plant started at the origin still has a
 #: finite threshold.
 _X0_FLOOR = 1e-12
+
+#: Relative tolerance of "the sample time is a whole number of steps" (rounding of
+#: decimal inputs such as 0.3 / 0.1).
+SAMPLE_TIME_RTOL = 1e-9
+
+#: Plants discretised at once by :func:`discretize_zoh` (bounds its memory).
+_ZOH_CHUNK = 1 << 14
 
 
 def _check_deltas(model: UncertainModel, deltas: Any) -> FloatArray:
@@ -104,6 +131,105 @@ def _check_dt(dt: Any) -> float:
     return h
 
 
+def hold_steps(sample_time: float, dt: float) -> int:
+    """Return the number of steps ``N = T / dt`` a sampled input is held (0: continuous).
+
+    Parameters
+    ----------
+    sample_time
+        The controller sample time ``T`` in seconds; 0 for a continuous controller.
+    dt
+        The simulation step in seconds (> 0).
+
+    Returns
+    -------
+    int
+        ``N >= 1`` with ``|T - N dt| <= 1e-9 T``, or 0 when ``T = 0``.
+
+    Raises
+    ------
+    ValueError
+        If ``T`` is negative or not finite, or not a whole multiple of ``dt``, naming
+        both: ``controller sample time 0.25 s is not a multiple of dt 0.1 s``.
+
+    Examples
+    --------
+    >>> hold_steps(0.3, 0.1)
+    3
+    """
+    h = _check_dt(dt)
+    try:
+        T = float(sample_time)
+    except (TypeError, ValueError):
+        raise ValueError(f'controller sample time must be a number of seconds, got '
+                         f'{sample_time!r}') from None
+    if not (math.isfinite(T) and T >= 0):
+        raise ValueError(f'controller sample time must be finite and >= 0 (0: continuous), '
+                         f'got {sample_time!r}')
+    if T == 0:
+        return 0
+    N = round(T / h)
+    if N < 1 or abs(T - N * h) > SAMPLE_TIME_RTOL * T:
+        raise ValueError(f'controller sample time {T:g} s is not a multiple of dt {h:g} s')
+    return int(N)
+
+
+def _discrete_plant(model: UncertainModel) -> bool:
+    """Return whether A and B are a discrete-time plant's A_d, B_d (not a held model)."""
+    return model.discrete and not model.hold
+
+
+def _continuous(model: UncertainModel, what: str) -> UncertainModel:
+    """Return the continuous plant of a model, or raise ValueError for a discrete one."""
+    if model.hold:
+        return model.continuous_model()
+    if model.discrete:
+        raise ValueError(f'{what} needs a continuous-time model; the model is discrete-time '
+                         f'with sample time {model.sample_time:g} s')
+    return model
+
+
+def check_sampling(model: UncertainModel, dt: float, sample_time: float
+                   ) -> tuple[float, int]:
+    """Return the controller sample time a run of ``model`` uses, and its steps per sample.
+
+    Parameters
+    ----------
+    model
+        The model simulated.
+    dt
+        The simulation step, in seconds (> 0).
+    sample_time
+        The controller sample time asked for, in seconds (0: continuous).
+
+    Returns
+    -------
+    sample_time : float
+        0 for a continuous controller; else the period of the zero-order hold. A
+        discrete-time model is always controlled at its own period.
+    hold : int
+        Steps per sample, ``sample_time / dt`` (0: continuous).
+
+    Raises
+    ------
+    ValueError
+        If dt does not divide the sample time (:func:`hold_steps`), or, for a
+        discrete-time model, if dt or a non-zero sample time is not its period.
+    """
+    h = _check_dt(dt)
+    N = hold_steps(sample_time, h)
+    if not _discrete_plant(model):
+        return (float(sample_time) if N else 0.0), N
+    Tm = model.sample_time
+    if abs(h - Tm) > SAMPLE_TIME_RTOL * Tm:
+        raise ValueError(f'the model is discrete-time with sample time {Tm:g} s: dt must be '
+                         f'{Tm:g} s, got {h:g} s')
+    if N and abs(float(sample_time) - Tm) > SAMPLE_TIME_RTOL * Tm:
+        raise ValueError(f'the model is discrete-time with sample time {Tm:g} s: the '
+                         f'controller sample time must be {Tm:g} s, got {float(sample_time):g} s')
+    return Tm, 1
+
+
 def closed_loop(model: UncertainModel, K: Any, deltas: Any) -> FloatArray:
     """Return the closed-loop matrices ``A(Δ_s) + B(Δ_s) K``, shape ``(S, n, n)``.
 
@@ -143,16 +269,95 @@ def discretize(model: UncertainModel, K: Any, deltas: Any, dt: float
     Raises
     ------
     ValueError
-        If a shape is wrong or ``dt`` is not positive, naming the field.
+        If a shape is wrong or ``dt`` is not positive, naming the field, or the model is
+        discrete-time.
     """
     h = _check_dt(dt)
-    Acl = closed_loop(model, K, deltas)
+    Acl = closed_loop(_continuous(model, 'discretize'), K, deltas)
     # A plant that grows by more than e^709 in one step overflows to inf; the simulator
     # flags it as diverged at its first step, so the overflow is data, not a warning.
     with np.errstate(over='ignore', invalid='ignore'):
         Phi = expm_batched(Acl * h)
     max_real_eig = np.linalg.eigvals(Acl).real.max(axis=1)
     return Phi, max_real_eig
+
+
+def discretize_zoh(model: UncertainModel, deltas: Any, h: float
+                   ) -> tuple[FloatArray, FloatArray]:
+    """Discretise every sample plant exactly over ``h`` with its input held (zero-order hold).
+
+    Parameters
+    ----------
+    model
+        The uncertain model.
+    deltas
+        Parameter samples, shape ``(S, d)`` (or ``(S,)`` when ``d = 1``).
+    h
+        The interval, in seconds (> 0).
+
+    Returns
+    -------
+    Phi : numpy.ndarray
+        ``expm(A_s h)``, shape ``(S, n, n)``.
+    Gamma : numpy.ndarray
+        ``∫₀ʰ expm(A_s τ) dτ B_s``, shape ``(S, n, m)``.
+
+    Notes
+    -----
+    ``[Φ Γ]`` are the first n rows of ``expm([[A, B], [0, 0]] h)`` (Van Loan 1978, IEEE
+    Trans. Autom. Control 23(3), Theorem 1): no inverse of A, so a singular A is fine.
+    A model that holds a continuous one is discretised from that continuous plant; a
+    discrete-time model raises ValueError.
+    """
+    hh = _check_dt(h)
+    A, B = _continuous(model, 'discretize_zoh').matrices(_check_deltas(model, deltas))
+    S, n, m = B.shape
+    Phi, Gamma = np.empty((S, n, n)), np.empty((S, n, m))
+    # In chunks of plants: the exponential's temporaries are a dozen (S, n+m, n+m) arrays.
+    for lo in range(0, S, _ZOH_CHUNK):
+        hi = min(S, lo + _ZOH_CHUNK)
+        F = np.zeros((hi - lo, n + m, n + m))
+        F[:, :n, :n] = A[lo:hi] * hh
+        F[:, :n, n:] = B[lo:hi] * hh
+        # As in discretize(): an overflow is a diverging plant, flagged by the simulator.
+        with np.errstate(over='ignore', invalid='ignore'):
+            E = expm_batched(F)
+        Phi[lo:hi], Gamma[lo:hi] = E[:, :n, :n], E[:, :n, n:]
+    return Phi, Gamma
+
+
+def sampled_loop_exponents(model: UncertainModel, K: Any, deltas: Any, sample_time: float
+                           ) -> FloatArray:
+    """Return each plant's growth exponent under the sampled gain, ``ln ρ(Φ_T + Γ_T K) / T``.
+
+    The sampled loop maps ``x(jT)`` to ``x((j+1)T) = (Φ_T + Γ_T K) x(jT)``
+    (:func:`discretize_zoh` over ``T``); its states at the samples grow or decay like
+    ``e^(λ t)`` with this ``λ``. It is the sampled counterpart of the largest real part
+    of the eigenvalues of ``A + BK``: negative exactly when the sampled loop is stable
+    (spectral radius below 1), and ``-inf`` for a deadbeat loop. For a discrete-time
+    model, ``Φ_T + Γ_T K = A_d + B_d K`` at its own period ``T``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(S,)``.
+    """
+    T = float(sample_time)
+    if not (math.isfinite(T) and T > 0):
+        raise ValueError(f'sample_time must be finite and > 0, got {sample_time!r}')
+    Kc = check_shape(K, model.m, model.n, 'K')
+    if _discrete_plant(model):
+        check_sampling(model, T, T)
+        Phi, Gamma = model.matrices(_check_deltas(model, deltas))
+    else:
+        Phi, Gamma = discretize_zoh(model, deltas, T)
+    with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+        M = Phi + Gamma @ Kc
+        finite = np.all(np.isfinite(M), axis=(1, 2))
+        rho = np.full(M.shape[0], np.inf)
+        if finite.any():
+            rho[finite] = np.abs(np.linalg.eigvals(M[finite])).max(axis=1)
+        return np.log(rho) / T
 
 
 # Padé [13/13] coefficients and the scaling threshold θ_13 of Higham (2005), Table 2.3.
@@ -277,7 +482,7 @@ def draw_initial_states(rng: np.random.Generator | None, samples: int, n: int,
 
 
 class BatchSimulator:
-    """Step ``S`` sample plants ``x_{k+1} = Φ_s x_k`` under one gain.
+    """Step ``S`` sample plants ``x_{k+1} = Φ_s x_k`` (or ``Φ_s x_k + Γ_s u_k``) under one gain.
 
     Parameters
     ----------
@@ -293,6 +498,11 @@ class BatchSimulator:
         The step, in seconds (> 0).
     divergence
         A plant diverges when ``‖x_s‖ > divergence * max(‖x0_s‖, 1e-12)`` (> 1).
+    sample_time
+        The controller sample time ``T`` in seconds: 0 (the default) for ``u = K x(t)``
+        at all times; ``T > 0``, a multiple of ``dt``, for a sampled controller with
+        zero-order hold, ``u(t) = K x(jT)`` for ``jT <= t < (j+1)T``. A discrete-time
+        model is stepped at its own period (see :func:`check_sampling`).
 
     Attributes
     ----------
@@ -300,14 +510,26 @@ class BatchSimulator:
         The gain, ``m x n``.
     dt : float
         The step, in seconds.
+    sample_time : float
+        The controller sample time, in seconds (0: continuous).
+    hold : int
+        Steps per sample, ``T / dt`` (0: continuous).
     samples, n, m : int
         Numbers of plants, states and inputs.
     k : int
         Steps taken so far; the current time is ``t = k * dt``.
     Phi : numpy.ndarray
-        The exact one-step transition matrices, ``(S, n, n)``.
+        The exact one-step transition matrices, ``(S, n, n)``: of the closed loop
+        ``expm((A_s + B_s K) dt)`` when continuous, of the plant ``expm(A_s dt)`` when
+        sampled (``A_d`` for a discrete-time model).
+    Gamma : numpy.ndarray or None
+        When sampled, the held input's effect over one step, ``(S, n, m)``
+        (:func:`discretize_zoh`; ``B_d`` for a discrete-time model); None when
+        continuous.
     max_real_eig : numpy.ndarray
-        Per plant, the largest real part of the closed-loop eigenvalues, ``(S,)``.
+        Per plant, ``(S,)``: the largest real part of the closed-loop eigenvalues when
+        continuous; when sampled, the sampled loop's exponent ``ln ρ(Φ_T + Γ_T K) / T``
+        (:func:`sampled_loop_exponents`). Negative exactly when the loop is stable.
     diverged : numpy.ndarray
         Per plant, whether it has diverged (bool, ``(S,)``).
     diverged_step : numpy.ndarray
@@ -317,10 +539,11 @@ class BatchSimulator:
     """
 
     def __init__(self, model: UncertainModel, K: Any, deltas: Any, x0: Any, dt: float,
-                 divergence: float = 1e6) -> None:
+                 divergence: float = 1e6, sample_time: float = 0.0) -> None:
         self.K = check_shape(K, model.m, model.n, 'K')
         D = _check_deltas(model, deltas)
         self.dt = _check_dt(dt)
+        self.sample_time, self.hold = check_sampling(model, self.dt, sample_time)
         try:
             div = float(divergence)
         except (TypeError, ValueError):
@@ -329,7 +552,19 @@ class BatchSimulator:
             raise ValueError(f'divergence must be finite and > 1, got {divergence!r}')
         self.samples, self.n, self.m = D.shape[0], model.n, model.m
         self._x = _check_x0(x0, self.samples, self.n)
-        self.Phi, self.max_real_eig = discretize(model, self.K, D, self.dt)
+        self.Gamma: FloatArray | None = None
+        if _discrete_plant(model):
+            # x_{k+1} = A_d x_k + B_d u_k: the model's own step (dt is its period).
+            A, B = model.matrices(D)
+            self.Phi, self.Gamma = np.array(A, dtype=float), np.array(B, dtype=float)
+            self.max_real_eig = sampled_loop_exponents(model, self.K, D, self.sample_time)
+            self._hold_input(self._x)
+        elif self.hold:
+            self.Phi, self.Gamma = discretize_zoh(model, D, self.dt)
+            self.max_real_eig = sampled_loop_exponents(model, self.K, D, self.sample_time)
+            self._hold_input(self._x)
+        else:
+            self.Phi, self.max_real_eig = discretize(model, self.K, D, self.dt)
         self.threshold = div * np.maximum(np.linalg.norm(self._x, axis=1), _X0_FLOOR)
         self._threshold_sq = self.threshold ** 2
         self.k = 0
@@ -348,8 +583,15 @@ class BatchSimulator:
 
     @property
     def u(self) -> FloatArray:
-        """Return the current inputs ``u = K x``, ``(S, m)``."""
-        return self._x @ self.K.T
+        """Return the current inputs, ``(S, m)``: ``K x``, or the held ``K x(jT)`` when sampled."""
+        return self._u.copy() if self.hold else self._x @ self.K.T
+
+    def _hold_input(self, x: FloatArray) -> None:
+        # A sample instant: read the state, hold u = K x until the next one. Γ u is
+        # constant over the hold, so it is formed once per sample, not once per step.
+        with np.errstate(over='ignore', invalid='ignore'):
+            self._u = x @ self.K.T
+            self._gamma_u = np.einsum('sij,sj->si', self.Gamma, self._u)
 
     def step(self, out: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
         """Advance every plant by one step and return the new states and inputs.
@@ -365,11 +607,17 @@ class BatchSimulator:
             The states at step ``k`` (after the increment), ``(S, n)``: a fresh array
             (or ``out``) that later steps do not modify.
         u : numpy.ndarray
-            The inputs ``K x``, ``(S, m)``.
+            The inputs from step ``k`` on, ``(S, m)``: ``K x``; when sampled, the input
+            held from the last sample instant ``jT <= k dt`` (recomputed when ``k dt``
+            is one). Never modified by later steps.
         """
         x_prev = self._x
         x_new = np.einsum('sij,sj->si', self.Phi, x_prev,
                           out=np.empty_like(x_prev) if out is None else out)
+        if self.hold:
+            # Exact over the step: the input is constant on it (zero-order hold).
+            with np.errstate(over='ignore', invalid='ignore'):
+                x_new += self._gamma_u
         self.k += 1
         # Squared norms: one pass, no sqrt; inf and NaN fail the <= test as well.
         sq = np.einsum('si,si->s', x_new, x_new)
@@ -383,7 +631,11 @@ class BatchSimulator:
             keep = self.diverged & ~(newly & np.isfinite(sq))
             x_new[keep] = x_prev[keep]
         self._x = x_new
-        return x_new, x_new @ self.K.T
+        if not self.hold:
+            return x_new, x_new @ self.K.T
+        if self.k % self.hold == 0:
+            self._hold_input(x_new)
+        return x_new, self._u
 
 
 @dataclass(frozen=True)
@@ -397,17 +649,21 @@ class SimulationResult:
     x
         States, ``(steps + 1, S, n)``; diverged plants hold their frozen value.
     u
-        Inputs ``K x``, ``(steps + 1, S, m)``.
+        Inputs ``K x``, ``(steps + 1, S, m)``; when sampled, the input held from each
+        time on (``K x(jT)`` for ``jT <= t < (j+1)T``).
     diverged
         Per plant, whether it diverged, ``(S,)``.
     diverged_step
         Per plant, the first step past the threshold, -1 if never, ``(S,)``.
     max_real_eig
-        Per plant, the largest real part of the closed-loop eigenvalues, ``(S,)``.
+        Per plant, the largest real part of the closed-loop eigenvalues, ``(S,)``; when
+        sampled, the sampled loop's exponent ``ln ρ(Φ_T + Γ_T K) / T``.
     dt
         The step, in seconds.
     K
         The gain simulated, ``m x n``.
+    sample_time
+        The controller sample time, in seconds (0: continuous).
     """
 
     t: FloatArray
@@ -418,6 +674,7 @@ class SimulationResult:
     max_real_eig: FloatArray
     dt: float
     K: FloatArray
+    sample_time: float = 0.0
 
     @property
     def stable(self) -> NDArray[np.bool_]:
@@ -425,18 +682,23 @@ class SimulationResult:
         return self.max_real_eig < 0
 
     def cost(self, Q: Any, R: Any) -> FloatArray:
-        """Return each plant's ``∫ xᵀQx + uᵀRu dt`` (trapezoid), inf where it diverged."""
-        return cost_integral(self.t, self.x, self.u, Q, R, diverged=self.diverged)
+        """Return each plant's ``∫ xᵀQx + uᵀRu dt`` (trapezoid), inf where it diverged.
+
+        A held input's part is summed exactly (see :func:`cost_integral`).
+        """
+        return cost_integral(self.t, self.x, self.u, Q, R, diverged=self.diverged,
+                             held=self.sample_time > 0)
 
 
 def simulate(model: UncertainModel, K: Any, deltas: Any, x0: Any, dt: float, steps: int,
-             divergence: float = 1e6) -> SimulationResult:
+             divergence: float = 1e6, sample_time: float = 0.0) -> SimulationResult:
     """Simulate ``S`` sample plants under gain ``K`` for ``steps`` exact steps.
 
     Parameters
     ----------
-    model, K, deltas, x0, dt, divergence
-        As for :class:`BatchSimulator`.
+    model, K, deltas, x0, dt, divergence, sample_time
+        As for :class:`BatchSimulator` (``sample_time > 0``: a sampled controller with
+        zero-order hold).
     steps
         Number of steps (>= 0); the result holds ``steps + 1`` samples, from ``t = 0``.
 
@@ -452,21 +714,28 @@ def simulate(model: UncertainModel, K: Any, deltas: Any, x0: Any, dt: float, ste
     """
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
         raise ValueError(f'steps must be an integer >= 0, got {steps!r}')
-    sim = BatchSimulator(model, K, deltas, x0, dt, divergence=divergence)
+    sim = BatchSimulator(model, K, deltas, x0, dt, divergence=divergence,
+                         sample_time=sample_time)
     S, n = sim.samples, sim.n
     x = np.empty((steps + 1, S, n))
     x[0] = sim._x
-    for k in range(1, steps + 1):
-        sim.step(out=x[k])
-    u = x @ sim.K.T
+    if sim.hold:
+        u = np.empty((steps + 1, S, sim.m))
+        u[0] = sim.u
+        for k in range(1, steps + 1):
+            u[k] = sim.step(out=x[k])[1]
+    else:
+        for k in range(1, steps + 1):
+            sim.step(out=x[k])
+        u = x @ sim.K.T
     return SimulationResult(
         t=np.arange(steps + 1) * sim.dt, x=x, u=u, diverged=sim.diverged.copy(),
         diverged_step=sim.diverged_step.copy(), max_real_eig=sim.max_real_eig,
-        dt=sim.dt, K=sim.K.copy())
+        dt=sim.dt, K=sim.K.copy(), sample_time=sim.sample_time)
 
 
 def cost_integral(t: Any, x: Any, u: Any, Q: Any, R: Any,
-                  diverged: Any = None) -> FloatArray:
+                  diverged: Any = None, held: bool = False) -> FloatArray:
     """Return each plant's cost ``∫ xᵀQx + uᵀRu dt`` by the trapezoid rule.
 
     Parameters
@@ -480,6 +749,11 @@ def cost_integral(t: Any, x: Any, u: Any, Q: Any, R: Any,
     diverged
         Optional per-plant flags ``(S,)``; a diverged plant's cost is ``inf`` (its
         recorded trajectory is frozen, so its integral would be meaningless).
+    held
+        Whether ``u`` is a sampled input held from each time to the next (``u[k]``
+        acts on ``[t_k, t_{k+1})``): its part is then summed by left rectangles, which
+        is exact, where the trapezoid rule would smear each jump over a step (an
+        error of up to ``dt/2 u0ᵀRu0``).
 
     Returns
     -------
@@ -509,9 +783,14 @@ def cost_integral(t: Any, x: Any, u: Any, Q: Any, R: Any,
     m = U.shape[2]
     Qc = check_shape(Q, n, n, 'Q')
     Rc = check_shape(R, m, m, 'R')
-    integrand = (np.einsum('tsi,ij,tsj->ts', X, Qc, X, optimize=True)
-                 + np.einsum('tsi,ij,tsj->ts', U, Rc, U, optimize=True))
-    J = _trapezoid(integrand, tt, axis=0) if T > 1 else np.zeros(S)
+    xq = np.einsum('tsi,ij,tsj->ts', X, Qc, X, optimize=True)
+    ur = np.einsum('tsi,ij,tsj->ts', U, Rc, U, optimize=True)
+    if T < 2:
+        J = np.zeros(S)
+    elif held:
+        J = _trapezoid(xq, tt, axis=0) + np.einsum('t,ts->s', np.diff(tt), ur[:-1])
+    else:
+        J = _trapezoid(xq + ur, tt, axis=0)
     if diverged is not None:
         flags = np.asarray(diverged, dtype=bool)
         if flags.shape != (S,):

@@ -31,18 +31,24 @@ LABELS = ['PC order 5', 'MC S=50 seed 1', 'worst case', 'zero']
 
 def write_sim_run(log_dir, model, K, deltas, x0, *, dt=DT, steps=STEPS, report=None,
                   gain_topic='/pc_synthesis/gain', node='/f16_sim', seed=0, x0_mode='random',
-                  chunk_size=64 * 1024, t0_ns=1_700_000_000_000_000_000):
+                  chunk_size=64 * 1024, t0_ns=1_700_000_000_000_000_000, sample_time=None):
     """Write a run through the simulator node's own log (runs.simulation.SimulationLog).
 
+    ``sample_time``: None writes a run_info without the controller keys (a run of an
+    older simulator, continuous); a number, the controller sample time used.
     Returns the run directory and the SimulationResult it logs.
     """
-    res = simulate(model, K, deltas, x0, dt, steps)
+    res = simulate(model, K, deltas, x0, dt, steps, sample_time=sample_time or 0.0)
     design = design_label(gain_topic, report)
     info = {'run_id': f'{t0_ns // 1_000_000}_{design}', 'design': design,
             'gain_topic': gain_topic, 'gain': np.asarray(K).tolist(), 'seed': seed,
             'samples': int(deltas.shape[0]), 'dt': dt, 'steps': steps, 'duration': steps * dt,
             'model_hash': model.hash, 'start_stamp_ns': t0_ns, 'x0_mode': x0_mode,
             'report_topic': report_topic(gain_topic), 'has_report': report is not None}
+    if sample_time is not None:
+        info.update({'controller_sample_time': float(sample_time),
+                     'design_sample_time': float((report or {}).get('sample_time') or 0.0),
+                     'hold_steps': round(sample_time / dt)})
     log = SimulationLog(log_dir, design, node=node, model=model, info=info, version=__version__,
                         stamp='2025_01_01-00_00_00', chunk_size=chunk_size, flush_period_s=None)
     info['log_path'] = str(log.path)
@@ -364,3 +370,160 @@ def test_the_library_imports_neither_matplotlib_nor_rclpy():
     out = subprocess.run([sys.executable, '-P', '-c', code], capture_output=True, text=True,
                          env=env, check=True)
     assert out.stdout.strip() == '[]'
+
+
+# -- continuous and sampled controllers side by side ---------------------------------
+
+ZOH_T = 0.4  # 8 steps of DT per sample; the PC gain breaks on part of the support
+
+
+def held_plant(A, B, T):
+    """[Φ Γ] of one plant over T, with scipy's expm."""
+    n, m = B.shape
+    F = np.zeros((n + m, n + m))
+    F[:n, :n], F[:n, n:] = A, B
+    E = sla.expm(F * T)
+    return E[:n, :n], E[:n, n:]
+
+
+def discrete_lqr(model, T):
+    """A discrete-time LQR gain for the nominal plant held over T (scipy, not the package)."""
+    Ad, Bd = held_plant(*model.nominal(), T)
+    S = sla.solve_discrete_are(Ad, Bd, model.Q * T, model.R * T)
+    return -np.linalg.solve(model.R * T + Bd.T @ S @ Bd, Bd.T @ S @ Ad)
+
+
+@pytest.fixture(scope='module')
+def sampled_runs(tmp_path_factory, f16, designs, draws):
+    """The PC gain continuous and sampled at ZOH_T, and a discrete design for ZOH_T."""
+    base = tmp_path_factory.mktemp('sampled')
+    deltas, x0 = draws
+    pc = designs['pc']
+    Kd = discrete_lqr(f16, ZOH_T)
+    report = {'method': 'pc', 'order': 5, 'sample_time': ZOH_T, 'status': 'optimal',
+              'K': Kd.tolist()}
+    return {
+        'continuous': write_sim_run(base / 'a', f16, pc.K, deltas, x0, report=pc.to_dict(),
+                                    sample_time=0.0),
+        'sampled': write_sim_run(base / 'b', f16, pc.K, deltas, x0, report=pc.to_dict(),
+                                 sample_time=ZOH_T),
+        'discrete': write_sim_run(base / 'c', f16, Kd, deltas, x0, report=report,
+                                  gain_topic='/dpc_synthesis/gain', sample_time=ZOH_T),
+    }
+
+
+def test_continuous_and_sampled_runs_side_by_side(f16, sampled_runs, runs, comparison, draws,
+                                                  tmp_path):
+    deltas, x0 = draws
+    comp = compare([sampled_runs[k][0] for k in ('continuous', 'sampled', 'discrete')])
+    cont, slow, disc = comp.designs
+    assert [d.summary['controller']['label'] for d in comp.designs] == [
+        'continuous', 'ZOH T=0.4 s', 'ZOH T=0.4 s']
+    assert [d.summary['controller']['design'] for d in comp.designs] == [
+        'continuous', 'continuous', 'discrete']
+    assert comp.common_random_numbers is True
+    # A run logged with controller_sample_time 0 reads as one without the key.
+    legacy = by_label(comparison)['PC order 5']
+    for key, value in legacy.summary['stability'].items():
+        assert np.array_equal(cont.summary['stability'][key], value), key
+    assert cont.summary['cost']['mean'] == legacy.summary['cost']['mean']
+    # Sampled: the exponent of the sampled loop, against scipy plant by plant.
+    K = slow.data.K
+    for s in (0, 17, 123, 199):
+        A, B = f16.matrices(deltas[s:s + 1])
+        Ad, Bd = held_plant(A[0], B[0], ZOH_T)
+        rho = np.abs(np.linalg.eigvals(Ad + Bd @ K)).max()
+        assert slow.max_real_eig[s] == pytest.approx(np.log(rho) / ZOH_T, rel=1e-9, abs=1e-12)
+    # The continuous gain's fast mode breaks near T = 0.32 s, at every Δ.
+    assert cont.summary['stability']['stable_fraction'] == 1.0
+    assert slow.summary['stability']['stable_fraction'] == 0.0
+    assert disc.summary['stability']['stable_fraction'] == 1.0
+    assert 'sampled with zero-order hold at T = 0.4 s' in slow.summary['stability']['method']
+    # The infinite-horizon cost of the sampled loop: x0'P x0, P = M'PM + Q_T with Q_T
+    # integrated by quadrature (independent of the Van Loan exponential and the doubling).
+    from scipy.integrate import quad_vec
+
+    Kd = disc.data.K
+    n, m = f16.n, f16.m
+    W = sla.block_diag(f16.Q, f16.R)
+    for s in (0, 123):
+        A, B = f16.matrices(deltas[s:s + 1])
+        F = np.zeros((n + m, n + m))
+        F[:n, :n], F[:n, n:] = A[0], B[0]
+        G, _ = quad_vec(lambda tau, F=F: sla.expm(F.T * tau) @ W @ sla.expm(F * tau), 0, ZOH_T,
+                        epsabs=0, epsrel=1e-12)
+        IK = np.vstack([np.eye(n), Kd])
+        Ad, Bd = held_plant(A[0], B[0], ZOH_T)
+        P = sla.solve_discrete_lyapunov((Ad + Bd @ Kd).T, IK.T @ G @ IK)
+        assert disc.summary['cost']['lyapunov_per_plant'][s] == pytest.approx(
+            x0[s] @ P @ x0[s], rel=1e-8)
+    assert np.all(np.isinf(slow.summary['cost']['lyapunov_per_plant'][slow.max_real_eig > 0]))
+    # Warnings say what the certificate is checked against.
+    assert ('the certificate is of a continuous-time design; it is checked on the loop '
+            'sampled at T = 0.4 s') in slow.warnings
+    assert 'M the loop sampled at T = 0.4 s' in slow.summary['certificate']['statement']
+    # The table: the controller of each run, within 100 columns.
+    text = format_tables(comp)
+    assert max(len(line) for line in text.splitlines()) <= 100
+    lines = text.splitlines()
+    top = lines.index(next(line for line in lines if line.startswith('design')))
+    cells = [re.split(r' {2,}', line.strip()) for line in lines[top:top + 5]]
+    assert cells[0] == ['design', 'controller', 'gain', 'stable', 'diverged', 'E|x(T)|^2',
+                        'cost mean', "x0'P x0"]
+    assert [r[1:4] for r in cells[2:]] == [['continuous', 'continuous', '100.0%'],
+                                           ['ZOH T=0.4 s', 'continuous', '0.0%'],
+                                           ['ZOH T=0.4 s', 'discrete', '100.0%']]
+    assert 'ρ(Φ_T+Γ_T K) < 1' in text
+    # A comparison of continuous runs only is printed as before: no Controllers table.
+    assert 'Controllers' not in format_tables(comparison)
+    assert 'ZOH' not in format_tables(comparison) and 'ρ' not in format_tables(comparison)
+    files, _ = write_outputs(comp, tmp_path / 'out', plots=False)
+    csv_out = list(csv.DictReader(open(files['csv'])))
+    assert [r['controller'] for r in csv_out] == ['continuous', 'ZOH T=0.4 s', 'ZOH T=0.4 s']
+    assert [r['controller_sample_time'] for r in csv_out] == ['0.0', '0.4', '0.4']
+    assert [r['design_sample_time'] for r in csv_out] == ['0.0', '0.0', '0.4']
+    md = files['report'].read_text()
+    assert '## Controllers' in md and '| ZOH T=0.4 s | discrete |' in md
+    doc = json.loads(files['json'].read_text())
+    assert doc['designs'][2]['controller'] == {'label': 'ZOH T=0.4 s', 'sample_time': 0.4,
+                                               'design_sample_time': 0.4,
+                                               'design': 'discrete'}
+
+
+def test_a_sampled_certificate_and_cost_against_the_closed_form(tmp_path):
+    from models import flat_model
+
+    # x' = a x + b u, u = k x(jT): over a period x(jT + τ) = φ(τ) x_j, φ = 4 - 3 e^(τ/2).
+    a, b, k, q, r, T, dt = 0.5, 1.0, -2.0, 2.0, 3.0, 0.25, 0.01
+    model = flat_model([[repr(a)]], [[b]], [[q]], [[r]])
+
+    def phi(tau):
+        return np.exp(a * tau) + b * k * np.expm1(a * tau) / a
+
+    rho = phi(T)
+    rate = -2 * np.log(rho) / T  # V = x² shrinks by ρ² = e^(−rate T) a sample
+    report = {'method': 'pc', 'order': 1, 'sample_time': T, 'status': 'optimal', 'K': [[k]],
+              'P': [[1.0]], 'alpha': rate, 'certified_region': {'kind': 'support'}}
+    x0 = np.array([[1.0], [-2.0], [0.5], [3.0]])
+    path, res = write_sim_run(tmp_path, model, [[k]], np.zeros((4, 1)), x0, dt=dt, steps=400,
+                              report=report, sample_time=T)
+    d = compare([path]).designs[0]
+    assert d.warnings == ()
+    cert = d.summary['certificate']
+    assert cert['plant_decay_rate_min'] == pytest.approx(rate, rel=1e-12)
+    assert cert['covered_fraction'] == 1.0 and cert['bound_holds_all'] is True
+    assert cert['bound_holds_covered'] is True and 'at the samples' in cert['statement']
+    # Between the samples φ(τ)² lies above e^(−rate τ): the bound holds at the samples only.
+    assert np.any(d.mean_square > d.bound * (1 + 1e-6))
+    samples = np.arange(0, 401, 25)
+    assert np.all(d.mean_square[samples] <= d.bound[samples] * (1 + 1e-12))
+    # Cost: per period ∫ q φ(τ)² + r k² dτ x_j², summed: x0² Q_T / (1 − ρ²).
+    from scipy.integrate import quad
+
+    QT = quad(lambda tau: q * phi(tau) ** 2 + r * k * k, 0, T, epsabs=0, epsrel=1e-13)[0]
+    exact = x0[:, 0] ** 2 * QT / (1 - rho ** 2)
+    np.testing.assert_allclose(d.summary['cost']['lyapunov_per_plant'], exact, rtol=1e-11)
+    horizon = exact * (1 - rho ** 32)  # 4 s = 16 samples
+    err = np.abs(d.cost / horizon - 1).max()
+    assert err < 1e-5, err  # the trapezoid's error on x'Qx; u'Ru is summed exactly
+    assert d.max_real_eig == pytest.approx(np.log(rho) / T, rel=1e-12)

@@ -6,6 +6,12 @@ certificate holds for the Δ of the report's certified region only (the convex h
 of the nodes or samples, see ``docs/numerics.md``); the bound is guaranteed for the
 mean over the plants whose closed loop satisfies ``AᵀP + PA + αP ⪯ 0``, which this
 module checks plant by plant.
+
+A gain sampled with zero-order hold at period T is checked on its sampled loop
+``x_{j+1} = M x_j``: ``MᵀPM ⪯ e^(−αT) P`` (a discrete-time design certifies
+``E[V_{j+1}] ≤ ρ² E[V_j]`` with ``ρ² = e^(−αT)``), and the bound is checked at the
+samples ``t = jT``, where it is guaranteed (between them the held input may let
+``‖x‖`` rise above it).
 """
 
 from __future__ import annotations
@@ -67,6 +73,7 @@ def check_certificate(data: RunData, rep: Mapping[str, Any], t: FloatArray | Non
     ``λ_min(P)‖x‖² ≤ V ≤ λ_max(P)‖x‖²`` give ``E‖x‖² ≤ κ(P) E‖x0‖² e^(−αt)``.
     """
     model, K, D, X0, X = data.model, data.K, data.deltas, data.x0, data.x
+    T = data.sample_time
     alpha = float(rep['alpha'])
     region = rep.get('certified_region')
     region = dict(region) if isinstance(region, Mapping) else {}
@@ -83,17 +90,23 @@ def check_certificate(data: RunData, rep: Mapping[str, Any], t: FloatArray | Non
     kappa = float(w[-1] / w[0])
     cert['kappa'] = kappa
     cert['p_eig_min'], cert['p_eig_max'] = float(w[0]), float(w[-1])
+    cert['sample_time'] = T
+    if T > 0 and not data.design_sample_time:
+        warnings.append(f'the certificate is of a continuous-time design; it is checked on '
+                        f'the loop sampled at T = {T:g} s')
     bound = in_region = covered = None
+    # Where the bound is checked: every logged time, or the samples of a sampled gain.
+    at = _sample_instants(t, data.dt, T) if t is not None else None
     with np.errstate(divide='ignore', invalid='ignore'):
         if X is not None and X0 is not None and ms is not None and t is not None:
             bound = kappa * ms[0] * np.exp(-alpha * t)
-            ratio = float(np.nanmax(ms / bound)) if ms[0] > 0 else 0.0
+            ratio = float(np.nanmax(ms[at] / bound[at])) if ms[0] > 0 else 0.0
             cert['bound_max_ratio_all'] = ratio
             cert['bound_holds_all'] = bool(ratio <= 1 + BOUND_RTOL)
         if D is not None:
             in_region = _in_region(region, D)
         if model is not None and K is not None and D is not None:
-            rates = plant_decay_rates(model, K, D, P)
+            rates = plant_decay_rates(model, K, D, P, sample_time=T)
             covered = rates >= alpha * (1 - CERTIFICATE_RTOL)
             cert['plant_decay_rate_min'] = float(rates.min())
             cert['covered_fraction'] = float(covered.mean())
@@ -108,7 +121,7 @@ def check_certificate(data: RunData, rep: Mapping[str, Any], t: FloatArray | Non
         if covered is not None and covered.any() and X is not None and X0 is not None:
             ms_c = np.einsum('tsi,tsi->t', X[:, covered], X[:, covered]) / covered.sum()
             b_c = kappa * ms_c[0] * np.exp(-alpha * t)
-            r_c = float(np.nanmax(ms_c / b_c)) if ms_c[0] > 0 else 0.0
+            r_c = float(np.nanmax(ms_c[at] / b_c[at])) if ms_c[0] > 0 else 0.0
             cert['bound_max_ratio_covered'] = r_c
             cert['bound_holds_covered'] = bool(r_c <= 1 + BOUND_RTOL)
             if not cert['bound_holds_covered']:
@@ -118,22 +131,40 @@ def check_certificate(data: RunData, rep: Mapping[str, Any], t: FloatArray | Non
     return cert, bound, in_region, covered
 
 
+def _sample_instants(t: FloatArray, dt: float | None, T: float) -> Any:
+    """Return the rows of ``t`` where the bound is checked: all, or the samples ``jT``."""
+    if not T or not dt:
+        return slice(None)
+    steps = np.rint(np.asarray(t) / dt).astype(np.int64)
+    return steps % max(1, round(T / dt)) == 0
+
+
 def _certificate_statement(cert: Mapping[str, Any], region: Mapping[str, Any],
                            S: int | None) -> str:
-    parts = [f'The certificate (P, α = {cert["alpha"]:.4g}, κ(P) = {cert["kappa"]:.3g}) '
-             f'covers the Δ in {_region_text(region)}']
-    if cert.get('certified_mass') is not None:
-        parts[0] += f', of probability {cert["certified_mass"]:.4g}'
+    head = f'The certificate (P, α = {cert["alpha"]:.4g}, κ(P) = {cert["kappa"]:.3g}) '
+    if region.get('kind') == 'sample':
+        # No set of Δ is named: the certificate was measured on a seeded sample of plants.
+        parts = [head + f'holds on a seeded sample of plants ({region.get("description")})']
+        if cert.get('certified_mass') is not None:
+            parts[0] += f': on a fraction {cert["certified_mass"]:.4g} of them'
+    else:
+        parts = [head + f'covers the Δ in {_region_text(region)}']
+        if cert.get('certified_mass') is not None:
+            parts[0] += f', of probability {cert["certified_mass"]:.4g}'
     if cert.get('in_region_fraction') is not None:
         parts.append(f'{100 * cert["in_region_fraction"]:.1f}% of the {S} plants of this run '
                      f'lie in it')
+    T = cert.get('sample_time') or 0.0
     if cert.get('covered_fraction') is not None:
-        parts.append(f'{100 * cert["covered_fraction"]:.1f}% satisfy AᵀP + PA + αP ⪯ 0')
+        rule = (f'MᵀPM ⪯ e^(−αT)P with M the loop sampled at T = {T:g} s' if T
+                else 'AᵀP + PA + αP ⪯ 0')
+        parts.append(f'{100 * cert["covered_fraction"]:.1f}% satisfy {rule}')
+    at = ' at the samples' if T else ''
     if cert.get('bound_holds_covered') is not None:
-        parts.append('the bound holds for the mean over those plants' if
-                     cert['bound_holds_covered'] else 'the bound FAILS on those plants')
+        parts.append(f'the bound holds for the mean over those plants{at}' if
+                     cert['bound_holds_covered'] else f'the bound FAILS on those plants{at}')
     if cert.get('bound_holds_all') is not None:
         parts.append(('over all plants it holds' if cert['bound_holds_all'] else
-                      'over all plants it does not hold') +
+                      'over all plants it does not hold') + at +
                      f' (max E‖x‖²/bound = {cert["bound_max_ratio_all"]:.3g})')
     return '; '.join(parts) + '.'

@@ -18,6 +18,14 @@ Per design, :func:`compare` reports
 - the synthesis figures of the report (method, tr Y, ‖P‖, solve time, LMI size,
   certified mass, scenario ε, worst-case gap).
 
+Each run is judged as the controller it ran: ``continuous`` (``u = K x(t)``) or
+sampled with zero-order hold at period T (``ZOH T=0.4 s``, from the run's
+``controller_sample_time``). For a sampled run, stability is that of the sampled
+loop, ``ln ρ(Φ_T + Γ_T K) / T < 0``; the infinite-horizon cost is the sampled
+loop's; the certificate is checked on the sampled loop at the samples. So a
+continuous design run at a slow sample time shows what sampling does to it, beside
+the discrete design for that period.
+
 A run that is cut off or corrupt gives partial results and warnings; a path that
 holds no run raises :class:`~pc_robust_ros.analysis.run_data.CompareError`.
 
@@ -41,9 +49,19 @@ from numpy.typing import NDArray
 from pc_robust_ros.core.result import design_name, to_jsonable
 from pc_robust_ros.core.simulate import cost_integral
 from pc_robust_ros.params import SIM_SETTINGS
+from pc_robust_ros.runs.simulation import controller_label
 
 from .certificate import check_certificate
-from .metrics import DEFAULT_TAIL, diverged_plants, fit_decay_rate, lyapunov_costs, quantile, stats
+from .metrics import (
+    DEFAULT_TAIL,
+    diverged_plants,
+    fit_decay_rate,
+    loop_exponents,
+    lyapunov_costs,
+    quantile,
+    sampled_lyapunov_costs,
+    stats,
+)
 from .run_data import CompareError, RunData, read_run
 
 __all__ = ['DesignResult', 'Comparison', 'analyze_run', 'compare', 'design_label',
@@ -88,7 +106,8 @@ class DesignResult:
     cost
         Each plant's ``∫ xᵀQx + uᵀRu dt`` over the logged horizon (inf: diverged).
     max_real_eig
-        Each plant's ``max Re eig(A(Δ_s) + B(Δ_s)K)``.
+        Each plant's ``max Re eig(A(Δ_s) + B(Δ_s)K)``; for a sampled run, the
+        sampled loop's ``ln ρ(Φ_T + Γ_T K) / T``.
     diverged
         Which plants diverged in the simulation.
     in_region
@@ -145,6 +164,7 @@ def synthesis_summary(report: Mapping[str, Any] | None) -> dict[str, Any] | None
         'verified_max_real_eig': ver.get('max_real_eig'),
         'verification_set': ver.get('verification_set'),
         'node': report.get('node'), 'model_hash': report.get('model_hash'),
+        'sample_time': report.get('sample_time'), 'rho': report.get('rho'),
     }
 
 
@@ -179,13 +199,18 @@ def analyze_run(data: RunData, *, tail: float = DEFAULT_TAIL, label: str | None 
         'seed': data.info.get('seed'), 'gain_topic': data.info.get('gain_topic'),
         'report_topic': data.info.get('report_topic'), 'has_report': data.report is not None,
         'K': K,
+        'controller': {'label': controller_label(data.sample_time),
+                       'sample_time': data.sample_time,
+                       'design_sample_time': data.design_sample_time,
+                       'design': 'discrete' if data.design_sample_time else 'continuous'},
     }
+    T = data.sample_time
 
     # Stability, from the model, the logged Δ and the gain (Theorem-free ground truth).
     mre = None
     if model is not None and K is not None and D is not None:
         try:
-            mre = np.linalg.eigvals(model.closed_loop(K, D)).real.max(axis=1)
+            mre = loop_exponents(model, K, D, T)
         except ValueError as exc:
             warnings.append(f'the closed loops cannot be formed: {exc}')
     diverged = None
@@ -206,8 +231,9 @@ def analyze_run(data: RunData, *, tail: float = DEFAULT_TAIL, label: str | None 
         'max_real_eig_max': float(mre.max()) if mre is not None else None,
         'max_real_eig_min': float(mre.min()) if mre is not None else None,
         'max_real_eig_p50': quantile(mre, 0.5) if mre is not None else None,
-        'method': 'max Re eig(A(Δ_s) + B(Δ_s) K) < 0, from the model record, the logged Δ '
-                  'draws and the gain',
+        'method': ('max Re eig(A(Δ_s) + B(Δ_s) K) < 0' if not T else
+                   f'ln ρ(Φ_T + Γ_T K) / T < 0, the loop sampled with zero-order hold at '
+                   f'T = {T:g} s') + ', from the model record, the logged Δ draws and the gain',
     }
 
     # E‖x‖² over time, against the simulator's own mean_square topic.
@@ -264,7 +290,8 @@ def analyze_run(data: RunData, *, tail: float = DEFAULT_TAIL, label: str | None 
     cost_summary: dict[str, Any] | None = None
     if X is not None and model is not None and len(t) > 1 and X.shape[2] == model.n:
         if data.u is not None and data.u.shape[2] == model.m:
-            cost = cost_integral(t, X, data.u, model.Q, model.R, diverged=diverged)
+            cost = cost_integral(t, X, data.u, model.Q, model.R, diverged=diverged,
+                                 held=T > 0)
         else:
             warnings.append('the inputs do not match the model: no cost')
     if cost is not None:
@@ -273,15 +300,24 @@ def analyze_run(data: RunData, *, tail: float = DEFAULT_TAIL, label: str | None 
         if X0 is None:
             warnings.append('initial states missing: the cost integral starts at k = 1')
         if model is not None and K is not None and D is not None and X0 is not None:
-            lyap = lyapunov_costs(model, K, D, X0)
-            cost_summary['lyapunov_mean'] = float(lyap.mean()) if np.isfinite(
-                lyap).all() else math.inf
-            cost_summary['lyapunov_per_plant'] = lyap
+            try:
+                lyap = (sampled_lyapunov_costs(model, K, D, X0, T) if T else
+                        lyapunov_costs(model, K, D, X0))
+            except ValueError as exc:
+                warnings.append(f'no infinite-horizon cost: {exc}')
+            else:
+                cost_summary['lyapunov_mean'] = float(lyap.mean()) if np.isfinite(
+                    lyap).all() else math.inf
+                cost_summary['lyapunov_per_plant'] = lyap
         cost_summary['expected_cost_report'] = (summary_synthesis or {}).get('expected_cost')
         cost_summary['note'] = (
-            'cost: trapezoid rule over the logged steps; lyapunov_mean: the mean of x0ᵀP_Δx0 '
-            'over the same plants (the infinite-horizon cost); expected_cost_report: '
-            'E[tr P_Δ(K)] of the report, equal to E[x0ᵀP_Δx0] when E[x0x0ᵀ] = I')
+            'cost: trapezoid rule over the logged steps'
+            + ('; the held input\'s part exact (left rectangles)' if T else '')
+            + '; lyapunov_mean: the mean of x0ᵀP_Δx0 '
+            'over the same plants (the infinite-horizon cost'
+            + (f' of the loop sampled at T = {T:g} s, input held' if T else '') + '); '
+            'expected_cost_report: E[tr P_Δ(K)] of the report, equal to E[x0ᵀP_Δx0] when '
+            'E[x0x0ᵀ] = I')
     summary['cost'] = cost_summary
     summary['synthesis'] = summary_synthesis
     summary['warnings'] = list(dict.fromkeys(warnings))
@@ -328,6 +364,7 @@ class Comparison:
         prefixed), ``designs`` (per design: ``label``, ``design``, ``run_id``, ``path``,
         ``mcap``, ``node``, ``model_hash``, ``samples``, ``dt``, ``steps_expected``,
         ``steps_read``, ``horizon_s``, ``truncated``, ``x0_mode``, ``seed``, ``K``,
+        ``controller`` (``label``, ``sample_time``, ``design_sample_time``, ``design``),
         ``stability``, ``mean_square``, ``certificate`` (with ``bound``), ``decay``,
         ``cost``, ``synthesis``, ``warnings``).
         """
@@ -374,6 +411,11 @@ def compare(paths: Iterable[str | os.PathLike[str]], *, tail: float = DEFAULT_TA
     if not runs:
         raise CompareError('no runs given')
     labels = [design_label(r.info, r.report, r.path.name) for r in runs]
+    # A continuous design run as a sampled controller is named as such (the controller
+    # column gives its period).
+    labels = [f'{lab} sampled'
+              if r.sample_time and not r.design_sample_time else lab
+              for lab, r in zip(labels, runs, strict=True)]
     # The same design twice (two runs of one gain): number them in the order given.
     count: dict[str, int] = {}
     for lab in labels:

@@ -6,12 +6,15 @@ plants' parameter draws Δ_s (``<node>/samples``), their initial states
 (``<node>/initial_state``), the gain received and, when the design node latched
 one, its synthesis report (the layout: :mod:`pc_robust_ros.runs.simulation`).
 :func:`read_run` reads and checks all of it; what is missing or inconsistent
-becomes a warning, and a run cut off by a crash is read up to its damage.
+becomes a warning, and a run cut off by a crash is read up to its damage. The
+controller the gain was run as, continuous or sampled with zero-order hold at
+period T, is ``run_info['controller_sample_time']`` (absent: continuous).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -85,6 +88,12 @@ class RunData:
         Whether the file is cut off or corrupt (then it was read up to the damage).
     warnings
         What reading noticed.
+    sample_time
+        The controller sample time the run used, in seconds: 0 for ``u = K x(t)``,
+        T > 0 for ``u = K x(jT)`` held over ``[jT, (j+1)T)``.
+    design_sample_time
+        The design's own sample time (its report's ``sample_time``): > 0 for a
+        discrete-time design.
     """
 
     path: Path
@@ -105,6 +114,8 @@ class RunData:
     logged_mean_square: FloatArray | None
     truncated: bool
     warnings: tuple[str, ...]
+    sample_time: float = 0.0
+    design_sample_time: float = 0.0
 
     @property
     def samples(self) -> int | None:
@@ -321,6 +332,7 @@ def _extract(p: Path, reader: RunReader, warnings: list[str]) -> RunData:
 
     dt = info.get('dt')
     dt = float(dt) if isinstance(dt, (int, float)) and dt > 0 else None
+    sample_time, design_sample_time = _sample_times(info, report, warnings)
     steps = info.get('steps') if isinstance(info.get('steps'), int) else None
     t = X = U = ms_logged = None
     if node is not None:
@@ -336,8 +348,9 @@ def _extract(p: Path, reader: RunReader, warnings: list[str]) -> RunData:
         else:
             # A cut-off file (reindexed or not) ends anywhere in a step.
             cut_off = bool(reader.truncated or reader.reindexed)
+            hold = max(1, round(sample_time / dt)) if sample_time else 0
             X, U, x0 = _trajectories(states.values, None if ut is None else ut.values, x0, K,
-                                     model, node, cut_off, warnings)
+                                     model, node, cut_off, warnings, hold)
             k = X.shape[0] - (1 if x0 is not None else 0)
             t = (np.arange(k + 1) if x0 is not None else np.arange(1, k + 1)) * dt
             if steps is not None and k < steps:
@@ -349,7 +362,36 @@ def _extract(p: Path, reader: RunReader, warnings: list[str]) -> RunData:
         warnings.append(_reindexed(reader))
     return RunData(p, reader.path, node, info, report, model, model_hash, K, deltas, x0, dt,
                    steps, t, X, U, ms_logged, bool(reader.truncated or cut),
-                   tuple(dict.fromkeys(warnings)))
+                   tuple(dict.fromkeys(warnings)), sample_time, design_sample_time)
+
+
+def _seconds(value: Any) -> float | None:
+    """Return a sample time in seconds (>= 0), or None when it is not one."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    return float(value) if math.isfinite(value) and value >= 0 else None
+
+
+def _sample_times(info: Mapping[str, Any], report: Mapping[str, Any] | None,
+                  warnings: list[str]) -> tuple[float, float]:
+    """Return the controller sample time the run used and the design's own (0: continuous)."""
+    used = 0.0
+    if info.get('controller_sample_time') is not None:
+        value = _seconds(info['controller_sample_time'])
+        if value is None:
+            warnings.append(f'run_info controller_sample_time = '
+                            f'{info["controller_sample_time"]!r} is not a number of seconds: '
+                            'the run is taken as continuous')
+        else:
+            used = value
+    design = 0.0
+    if report is not None and report.get('sample_time') is not None:
+        design = _seconds(report['sample_time']) or 0.0
+    if design > 0 and not math.isclose(used, design, rel_tol=1e-9):
+        ran = f'at T = {used:g} s' if used else 'continuously'
+        warnings.append(f'the design is discrete-time (T = {design:g} s) but the run applied '
+                        f'it {ran}')
+    return used, design
 
 
 def _reindexed(reader: RunReader) -> str:
@@ -358,11 +400,12 @@ def _reindexed(reader: RunReader) -> str:
 
 def _trajectories(states: FloatArray, inputs: FloatArray | None, x0: FloatArray | None,
                   K: FloatArray | None, model: UncertainModel | None, node: str,
-                  truncated: bool, warnings: list[str]
+                  truncated: bool, warnings: list[str], hold: int = 0
                   ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
     """Return states and inputs from t = 0 (x0) when known, on their common steps.
 
-    Also returns ``x0``, or None when it does not fit the states.
+    Also returns ``x0``, or None when it does not fit the states. ``hold``: steps per
+    sample of a sampled gain (0: continuous), for inputs recomputed from the states.
     """
     X = np.asarray(states, dtype=float)
     if model is not None and X.shape[2] != model.n:
@@ -382,7 +425,12 @@ def _trajectories(states: FloatArray, inputs: FloatArray | None, x0: FloatArray 
                             'leaves out uᵀRu')
         else:
             U = X @ K.T
-            warnings.append(f'{node}/inputs is missing: u = K x is recomputed')
+            warnings.append(f'{node}/inputs is missing: u = K x is recomputed'
+                            + (' from the state at each sample' if hold else ''))
+            if hold and x0 is not None:
+                # Row k is step k + 1; its input is K x at the last sample j <= k + 1.
+                full = np.concatenate([x0[None], X])
+                U = full[(np.arange(1, X.shape[0] + 1) // hold) * hold] @ K.T
     if U.shape[0] != X.shape[0]:
         k = min(U.shape[0], X.shape[0])
         if not truncated:  # a cut-off file ends anywhere in a step: expected there

@@ -4,6 +4,9 @@ Wired into the ``pc-robust`` command line through :func:`add_arguments` and :fun
 Each RUN is a run directory written by the simulator node (``runs/<stamp>_<design>/``)
 or its ``.mcap`` file. A run that is cut off or corrupt gives partial results and a
 warning on stderr; a path that holds no run ends with exit code 2 and a one-line error.
+Runs of continuous gains and of sampled ones (zero-order hold at the run's
+``controller_sample_time``, such as discrete-time designs) are set side by side in a
+Controllers table that names each run's controller (``continuous``, ``ZOH T=0.4 s``).
 """
 
 from __future__ import annotations

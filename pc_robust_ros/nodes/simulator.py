@@ -16,11 +16,23 @@ Interface
 
 Every gain is simulated on the *same* Δ draws and initial states (common random
 numbers), drawn once from ``seed``, so designs are compared on equal terms.
+
+Each gain runs as the controller it is. A discrete-time design (its report's
+``sample_time`` T > 0) runs as a sampled controller with zero-order hold at T,
+whatever ``controller_sample_time`` says (a differing one is warned about); a
+continuous design acts continuously, or, when ``controller_sample_time`` > 0, is
+sampled at that period (which shows what slow sampling does to a continuous gain).
+``dt`` must divide the sample time: a parameter set that breaks this is refused, and
+a design whose period it does not divide is an error that skips its run. A
+discrete-time model (``model.sample_time``) is stepped at its own period, which ``dt``
+must then equal. The run's ``run_info`` records the sample time used
+(``controller_sample_time``, 0: continuous).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import queue
 import sys
 import threading
@@ -30,19 +42,37 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, Float64MultiArray, String
 
 from pc_robust_ros import __version__
-from pc_robust_ros.core.simulate import BatchSimulator, draw_deltas, draw_initial_states
-from pc_robust_ros.params import SIM_SETTINGS, ConfigError
+from pc_robust_ros.core.simulate import (
+    BatchSimulator,
+    check_sampling,
+    draw_deltas,
+    draw_initial_states,
+)
+from pc_robust_ros.params import SIM_SETTINGS, ConfigError, check_setting
 from pc_robust_ros.runs import RunLogError
 from pc_robust_ros.runs.schema import INPUT_LABELS, SAMPLE_LABELS, STATE_LABELS
-from pc_robust_ros.runs.simulation import SimulationLog, design_label, report_topic
+from pc_robust_ros.runs.simulation import (
+    SimulationLog,
+    controller_label,
+    design_label,
+    report_topic,
+)
 
-from .messages import LATCHED, matrix_to_msg, msg_to_matrix, subscribe_latched_and_volatile
+from .messages import (
+    LATCHED,
+    matrix_to_msg,
+    msg_to_matrix,
+    plain,
+    subscribe_latched_and_volatile,
+)
 from .parameters import NodeParameters, run_node
 
 __all__ = ['SimulatorNode', 'main']
@@ -51,6 +81,8 @@ __all__ = ['SimulatorNode', 'main']
 _FIXED = {'samples', 'seed', 'x0', 'x0_mode', 'x0_cov', 'gain_topics'}
 #: States and inputs: reliable with a bounded queue (high rate, large messages).
 STATES_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: The settings whose combination must hold: dt divides controller_sample_time.
+_SAMPLING = ('controller_sample_time', 'dt')
 
 
 @dataclass
@@ -72,6 +104,13 @@ class SimulatorNode(Node):
                          'restart the node')
         start = self._params.snapshot()
         self._model = start.model
+        try:
+            # A period dt does not divide stops the node here, before anything runs.
+            check_sampling(start.model, start.settings['dt'],
+                           start.settings['controller_sample_time'])
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        self.add_on_set_parameters_callback(self._check_sampling)
         self._gain_topics = self._resolve(start.settings['gain_topics'])
         self._deltas, self._x0 = self._draw(start.settings)
 
@@ -110,10 +149,12 @@ class SimulatorNode(Node):
         pace = (f'{settings["publish_rate"]:g} steps/s' if settings['publish_rate'] > 0 else
                 f'real time x {settings["real_time_factor"]:g}'
                 if settings['real_time_factor'] > 0 else 'as fast as possible')
+        sampled = (f', continuous gains sampled every {settings["controller_sample_time"]:g} s'
+                   if settings['controller_sample_time'] > 0 else '')
         self.get_logger().info(
             f'ready: model {self._model.hash}, {settings["samples"]} plants '
-            f'(seed {settings["seed"]}), dt {settings["dt"]:g} s, {self.steps} steps per run '
-            f'({pace}); following ' + ', '.join(self._gain_topics))
+            f'(seed {settings["seed"]}), dt {settings["dt"]:g} s{sampled}, {self.steps} steps '
+            f'per run ({pace}); following ' + ', '.join(self._gain_topics))
 
     # -- parameters ------------------------------------------------------------
     @property
@@ -121,6 +162,55 @@ class SimulatorNode(Node):
         """Return the number of steps of a run, ``duration / dt``."""
         settings = self._params.snapshot().settings
         return max(1, int(round(settings['duration'] / settings['dt'])))
+
+    def _check_sampling(self, params: list[Parameter]) -> SetParametersResult:
+        """Refuse a set after which dt would not divide controller_sample_time."""
+        touched = {p.name: p.value for p in params if p.name in _SAMPLING}
+        if not touched:
+            return SetParametersResult(successful=True)
+        current = self._params.snapshot().settings
+        try:
+            value = {k: check_setting(SIM_SETTINGS, k, plain(touched[k])) if k in touched
+                     else current[k] for k in _SAMPLING}
+        except (ConfigError, ValueError):
+            # A bad value on its own: refused by the table's callback, naming the rule.
+            return SetParametersResult(successful=True)
+        try:
+            check_sampling(self._model, value['dt'], value['controller_sample_time'])
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _sample_time(self, report: dict[str, Any] | None, settings: dict[str, Any],
+                     design: str) -> tuple[float, float]:
+        """Return the controller sample time to run (0: continuous) and the design's own.
+
+        Raises ValueError, naming both, when dt does not divide it, or when the report's
+        ``sample_time`` is not a number of seconds.
+        """
+        design_T = 0.0
+        value = None if report is None else report.get('sample_time')
+        if value is not None:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                    not math.isfinite(value) or value < 0:
+                raise ValueError(f'the design report\'s sample_time must be a number of '
+                                 f'seconds >= 0, got {value!r}')
+            design_T = float(value)
+        asked = float(settings['controller_sample_time'])
+        used = design_T if design_T > 0 else asked
+        if design_T > 0 and asked > 0 and not math.isclose(asked, design_T, rel_tol=1e-9):
+            self.get_logger().warning(
+                f'{design} is a discrete gain: it runs at its design sample time '
+                f'{design_T:g} s, not at controller_sample_time {asked:g} s')
+        # A discrete-time model is controlled at its own period whatever was asked.
+        return check_sampling(self._model, settings['dt'], used)[0], design_T
+
+    def _skip(self, design: str, topic: str, exc: Exception) -> None:
+        reason = f'run of {design} ({topic}) skipped: {exc}'
+        self.get_logger().error(reason)
+        with self._lock:
+            self._rejected = reason
+        self._publish_diagnostics()
 
     def _resolve(self, topics: list[str]) -> list[str]:
         """Return the gain topics fully qualified, or raise ConfigError naming a bad entry."""
@@ -239,9 +329,17 @@ class SimulatorNode(Node):
         report, report_text = self._report_for(run)
         settings = self._params.snapshot().settings
         design = design_label(run.topic, report)
+        try:
+            sample_time, design_sample_time = self._sample_time(report, settings, design)
+        except ValueError as exc:
+            self._skip(design, run.topic, exc)
+            return
+        if sample_time and not design_sample_time:
+            # A continuous design run as a sampled controller: its own run name.
+            design = f'{design}_sampled_T{sample_time:g}'
         steps = max(1, int(round(settings['duration'] / settings['dt'])))
         sim = BatchSimulator(self._model, run.K, self._deltas, self._x0, settings['dt'],
-                             settings['divergence'])
+                             settings['divergence'], sample_time=sample_time)
         start = self.get_clock().now()
         run_id = f'{start.nanoseconds // 1_000_000}_{design}'
         info = {'run_id': run_id, 'design': design, 'gain_topic': run.topic,
@@ -249,6 +347,8 @@ class SimulatorNode(Node):
                 'dt': settings['dt'], 'steps': steps, 'duration': steps * settings['dt'],
                 'model_hash': self._model.hash, 'start_stamp_ns': start.nanoseconds,
                 'x0_mode': settings['x0_mode'], 'divergence': settings['divergence'],
+                'controller_sample_time': sim.sample_time,
+                'design_sample_time': design_sample_time, 'hold_steps': sim.hold,
                 'report_topic': report_topic(run.topic),
                 'has_report': report is not None}
         log = self._open_log(design, info, settings['log_dir'])
@@ -282,6 +382,7 @@ class SimulatorNode(Node):
                 except RunLogError as exc:
                     self._logging_failed(exc)
         summary = {'design': design, 'run_id': run_id, 'steps': sim.k, 'log': path,
+                   'controller': controller_label(sim.sample_time),
                    'stable_fraction': float(np.mean(sim.max_real_eig < 0)),
                    'diverged': int(sim.diverged.sum()),
                    'final_mean_square': float(np.mean(np.sum(sim.x ** 2, axis=1)))}
@@ -290,7 +391,8 @@ class SimulatorNode(Node):
             self._last_run = summary
             self._runs_done += 1
         self.get_logger().info(
-            f'run {run_id}: {sim.k} steps, {100 * summary["stable_fraction"]:.1f}% of plants '
+            f'run {run_id} ({summary["controller"]}): {sim.k} steps, '
+            f'{100 * summary["stable_fraction"]:.1f}% of plants '
             f'stable, {summary["diverged"]} diverged' + (f', logged to {path}' if path else ''))
         self._publish_diagnostics()
 

@@ -77,6 +77,11 @@ def _report_md(comp: Comparison, plots: Mapping[str, Path], warnings: Sequence[s
               'satisfies AᵀP + PA + αP ⪯ 0, which every Δ of the certified region does; a '
               'sample plant outside the region may break it, so the bound need not hold '
               'for the mean over all plants.', '']
+    if any((d.summary.get('controller') or {}).get('sample_time') for d in comp.designs):
+        lines += ['For a gain sampled with zero-order hold at T, the rule is MᵀPM ⪯ e^(−αT)P '
+                  'for the sampled loop M = Φ_T + Γ_T K, and the bound is guaranteed at the '
+                  'samples t = jT (between them the held input may let ‖x‖ rise above it).',
+                  '']
     lines += ['## Decay rate', '']
     for d in comp.designs:
         f = d.summary['decay']
@@ -86,7 +91,9 @@ def _report_md(comp: Comparison, plots: Mapping[str, Path], warnings: Sequence[s
         alpha = f.get('certified_alpha')
         vs = (f'; certified α = {alpha:.4g} /s ({"met" if f["exceeds_alpha"] else "NOT met"})'
               if alpha is not None else '')
-        slow = (f'; slowest plant 2|max Re λ| = {f["slowest_plant_rate"]:.4g} /s'
+        sampled = (d.summary.get('controller') or {}).get('sample_time')
+        slow = (f'; slowest plant 2|{"ln ρ / T" if sampled else "max Re λ"}| = '
+                f'{f["slowest_plant_rate"]:.4g} /s'
                 if f.get('slowest_plant_rate') is not None else '')
         lines.append(f'- **{d.label}**: fitted rate {f["rate"]:.4g} /s, least squares on '
                      f'log E‖x‖² over t in [{f["t_start"]:g}, {f["t_end"]:g}] s '

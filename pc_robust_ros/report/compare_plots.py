@@ -171,6 +171,7 @@ def _plot_eigenvalues(comp: Comparison, colors: list[str], path: Path) -> Path |
     fig = Figure(figsize=(12 if one_d else 8, 1.3 + 2.1 * len(drawn)), layout='constrained')
     axes = fig.subplots(len(drawn), cols, squeeze=False)
     name = next((d.data.model.names[0] for d, _ in drawn if d.data.model is not None), 'Δ')
+    sampled = any((d.summary.get('controller') or {}).get('sample_time') for d, _ in drawn)
     for i, (d, c) in enumerate(drawn):
         mre = d.max_real_eig
         stability = d.summary['stability']
@@ -182,12 +183,16 @@ def _plot_eigenvalues(comp: Comparison, colors: list[str], path: Path) -> Path |
         if lo - 3 * pad <= 0 <= hi + 3 * pad:
             ax.axvline(0, color='k', ls='--', lw=1, label='stability boundary')
             ax.legend(fontsize=7, loc='upper left')
+        T = (d.summary.get('controller') or {}).get('sample_time')
+        what = f'ln ρ / T (ZOH T={T:g} s)' if T else 'max Re λ'
         ax.set_title(f'{d.label}: {100 * stability["stable_fraction"]:.1f}% of {mre.size} plants '
-                     f'stable; max Re λ in [{lo:.4g}, {hi:.4g}]', fontsize=9, color=c)
+                     f'stable; {what} in [{lo:.4g}, {hi:.4g}]', fontsize=9, color=c)
         ax.set_ylabel('plants')
         ax.grid(True, alpha=0.3)
         if i == len(drawn) - 1:
-            ax.set_xlabel('max Re λ(A(Δ_s) + B(Δ_s)K) of a plant [1/s]')
+            ax.set_xlabel('max Re λ(A(Δ_s) + B(Δ_s)K) of a plant [1/s]' if not sampled else
+                          'max Re λ(A(Δ_s) + B(Δ_s)K), or ln ρ(Φ_T + Γ_T K) / T when sampled, '
+                          'of a plant [1/s]')
         if one_d:
             ax2 = axes[i, 1]
             delta = d.data.deltas[:, 0]
@@ -203,13 +208,14 @@ def _plot_eigenvalues(comp: Comparison, colors: list[str], path: Path) -> Path |
                 ax2.legend(fontsize=7, loc='best')
             if lo - 3 * pad <= 0 <= hi + 3 * pad:
                 ax2.axhline(0, color='k', ls='--', lw=1)
-            ax2.set_ylabel('max Re λ [1/s]')
+            ax2.set_ylabel('ln ρ / T [1/s]' if T else 'max Re λ [1/s]')
             ax2.grid(True, alpha=0.3)
             ax2.set_title(f'{d.label}: against the plant\'s parameter {name}', fontsize=9,
                           color=c)
             if i == len(drawn) - 1:
                 ax2.set_xlabel(f'parameter {name} of the plant')
-    fig.suptitle(_title(comp, 'Largest real part of the closed-loop eigenvalues (< 0: stable)'))
+    fig.suptitle(_title(comp, 'Largest real part of the closed-loop eigenvalues (< 0: stable)'
+                        + ('; of a sampled loop, ln ρ / T' if sampled else '')))
     return save_png(fig, path, dpi=110)
 
 

@@ -7,8 +7,8 @@ from typing import Any
 
 from pc_robust_ros.analysis.comparison import Comparison
 
-__all__ = ['format_tables', 'tables', 'text_table', 'md_table', 'csv_rows', 'CSV_COLUMNS',
-           'TEXT_WIDTH']
+__all__ = ['format_tables', 'tables', 'text_table', 'md_table', 'csv_rows', 'controller',
+           'CSV_COLUMNS', 'TEXT_WIDTH']
 
 
 #: Width of the terminal output.
@@ -36,6 +36,32 @@ def _pct(v: float | None) -> str:
 
 def _name(label: str, width: int = 18) -> str:
     return label if len(label) <= width else label[:width - 1] + '…'
+
+
+def controller(summary: dict[str, Any]) -> str:
+    """Return how a design's gain ran: ``continuous`` or ``ZOH T=0.4 s``."""
+    return (summary.get('controller') or {}).get('label') or 'continuous'
+
+
+def _sampled(comp: Comparison) -> bool:
+    """Return whether a run's gain was sampled, or a design is discrete-time."""
+    return any((d.summary.get('controller') or {}).get('sample_time')
+               or (d.summary.get('controller') or {}).get('design_sample_time')
+               for d in comp.designs)
+
+
+def _rows_controllers(comp: Comparison) -> tuple[list[str], list[list[str]]]:
+    head = ['design', 'controller', 'gain', 'stable', 'diverged', 'E|x(T)|^2', 'cost mean',
+            "x0'P x0"]
+    rows = []
+    for d in comp.designs:
+        s = d.summary
+        stab, ms, c = s['stability'], s['mean_square'], s['cost'] or {}
+        kind = (s.get('controller') or {}).get('design') or 'continuous'
+        rows.append([_name(d.label), controller(s), kind, _pct(stab['stable_fraction']),
+                     _pct(stab['diverged_fraction']), _g(ms and ms['final'], '.3e'),
+                     _g(c.get('mean')), _g(c.get('lyapunov_mean'))])
+    return head, rows
 
 
 def _rows_simulation(comp: Comparison) -> tuple[list[str], list[list[str]]]:
@@ -107,13 +133,29 @@ def md_table(head: list[str], rows: list[list[str]]) -> str:
 
 
 def tables(comp: Comparison) -> list[tuple[str, str, list[str], list[list[str]]]]:
-    """Return (heading, caption, header, rows) of the three tables."""
+    """Return (heading, caption, header, rows) of the tables.
+
+    Simulation, Cost and Synthesis; when a gain ran sampled or a design is
+    discrete-time, first a Controllers table that sets them side by side.
+    """
     horizon = {d.summary['horizon_s'] for d in comp.designs if d.summary['horizon_s']}
     T = f'T = {max(horizon):g} s' if len(horizon) == 1 else 'T = each run\'s horizon'
     crn = {True: 'common Δ and x0', False: 'NOT common random numbers',
            None: 'common random numbers unknown'}[comp.common_random_numbers]
+    sampled = _sampled(comp)
+    stable = ('max Re eig(A(Δ)+B(Δ)K) < 0, or for a gain sampled with zero-order hold '
+              '(ZOH) at T: ρ(Φ_T+Γ_T K) < 1' if sampled else
+              'max Re eig(A(Δ)+B(Δ)K) < 0')
+    span = (f'the horizon ({max(horizon):g} s)' if len(horizon) == 1 else
+            'each run\'s horizon')
+    first = [('Controllers', 'Controllers (each gain as it ran: continuous, u = Kx(t), or '
+              'ZOH T, u = Kx(jT) held for T seconds; gain: a continuous- or discrete-time '
+              'design; stable: max Re eig(A(Δ)+B(Δ)K) < 0, or ρ(Φ_T+Γ_T K) < 1 when sampled; '
+              f'cost: mean ∫ x\'Qx + u\'Ru dt over {span}; x0\'P x0: its '
+              'infinite-horizon value)', *_rows_controllers(comp))] if sampled else []
     return [
-        ('Simulation', f'Simulation ({crn}; stable: max Re eig(A(Δ)+B(Δ)K) < 0; fit rate: '
+        *first,
+        ('Simulation', f'Simulation ({crn}; stable: {stable}; fit rate: '
          f'decay of E|x|^2 on the last {100 * comp.tail:g}% of the horizon, 1/s; '
          '"!" = cut off)', *_rows_simulation(comp)),
         ('Cost', f'Cost per plant, ∫ x\'Qx + u\'Ru dt over {T}; x0\'P x0: mean '
@@ -154,7 +196,8 @@ def format_tables(comp: Comparison) -> str:
 
 
 CSV_COLUMNS = (
-    'label', 'design', 'run_id', 'path', 'model_hash', 'samples', 'dt', 'steps_read',
+    'label', 'design', 'run_id', 'path', 'model_hash', 'samples', 'dt', 'controller',
+    'controller_sample_time', 'design_sample_time', 'steps_read',
     'steps_expected', 'truncated', 'horizon_s', 'stable_fraction', 'diverged_fraction',
     'max_real_eig_max', 'mean_square_initial', 'mean_square_final', 'fitted_decay_rate',
     'fit_t_start', 'fit_t_end', 'slowest_plant_rate', 'certified_alpha', 'kappa_p',
@@ -176,6 +219,9 @@ def csv_rows(comp: Comparison) -> list[dict[str, Any]]:
         row = {
             'label': d.label, 'design': s['design'], 'run_id': s['run_id'], 'path': s['path'],
             'model_hash': s['model_hash'], 'samples': s['samples'], 'dt': s['dt'],
+            'controller': controller(s),
+            'controller_sample_time': (s.get('controller') or {}).get('sample_time', 0.0),
+            'design_sample_time': (s.get('controller') or {}).get('design_sample_time', 0.0),
             'steps_read': s['steps_read'], 'steps_expected': s['steps_expected'],
             'truncated': s['truncated'], 'horizon_s': s['horizon_s'],
             'stable_fraction': stab['stable_fraction'],

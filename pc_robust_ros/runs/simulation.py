@@ -11,6 +11,12 @@ A run of the simulator node ``<node>`` (e.g. ``/f16_sim``) for the gain on
 - MCAP metadata records: ``model`` (hash, sizes, flat parameters), ``versions``,
   ``seed`` and ``run`` (the run_info values, for a run whose topics are lost).
 
+``run_info`` says how the gain acted: ``controller_sample_time`` (seconds; 0 for
+``u = K x(t)``, ``T > 0`` for a sampled controller with zero-order hold at period T),
+``design_sample_time`` (the ``sample_time`` of the design's report: > 0 for a
+discrete-time design) and ``hold_steps`` (``T / dt``). Runs logged before these keys
+existed are continuous.
+
 The simulator node writes its runs through :class:`SimulationLog`, and so do the
 tests of ``pc-robust compare``: one layout, one writer.
 """
@@ -39,7 +45,7 @@ from .schema import (
 )
 from .writer import RunWriter
 
-__all__ = ['SIM_TOPICS', 'SimulationLog', 'report_topic', 'design_label']
+__all__ = ['SIM_TOPICS', 'SimulationLog', 'report_topic', 'design_label', 'controller_label']
 
 #: The simulator's own topics, below its node name: (name, type, QoS preset, labels).
 SIM_TOPICS = (
@@ -62,6 +68,11 @@ def design_label(gain_topic: str, report: Mapping[str, Any] | None) -> str:
     """Return a run's design name: from the synthesis report, else the gain topic's node."""
     base = gain_topic.strip('/').split('/')[0] if gain_topic.strip('/') else 'design'
     return design_name(report, for_path=True) or base
+
+
+def controller_label(sample_time: float | None) -> str:
+    """Return how a gain acted: ``continuous``, or ``ZOH T=0.4 s`` for a sampled one."""
+    return f'ZOH T={sample_time:g} s' if sample_time else 'continuous'
 
 
 class SimulationLog:
