@@ -27,6 +27,15 @@
   ros__parameters:
     method: worst_case
 
+# Discrete-time PC design for a controller that samples every 0.4 s (2.5 Hz) and
+# holds u = K x_k: the plant is discretised by zero-order hold. The continuous PC
+# gain, sampled as slowly, destabilises every plant (f16_sim_zoh shows it).
+/**/pcd_synthesis:
+  ros__parameters:
+    method: pc
+    order: 5
+    sample_time: 0.4
+
 # Sample-plant simulator: every gain above is run on the same 1000 plants drawn
 # from the model's density, from random initial states x0 ~ N(0, I), so that the
 # mean cost estimates E[tr P_Δ(K)] (the bound Theorem 3 minimises through tr P).
@@ -39,3 +48,15 @@
     x0_mode: random
     dt: 0.05
     duration: 30.0
+
+# The same plants under sampled control at 0.4 s: the discrete design at its own
+# sample time, and the continuous PC gain held over the same period.
+/**/f16_sim_zoh:
+  ros__parameters:
+    gain_topics: ['pc_synthesis/gain', 'pcd_synthesis/gain']
+    samples: 1000
+    seed: 0
+    x0_mode: random
+    dt: 0.05
+    duration: 30.0
+    controller_sample_time: 0.4

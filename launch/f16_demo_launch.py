@@ -1,9 +1,10 @@
-"""The pc-robust demo on a full ROS 2 install: three designs, the simulator, the comparison.
+"""The pc-robust demo on a full ROS 2 install: four designs, two simulators, the comparison.
 
-Starts pc_synthesis (PC, order 5), mc_synthesis (MC, S = 200) and wc_synthesis
-(worst case) with synthesize_on_start, and f16_sim, which logs one run per gain
-under runs:=DIR; after compare_after seconds it runs `pc-robust compare` on the
-newest runs there. Usage:
+Starts pc_synthesis (PC, order 5), mc_synthesis (MC, S = 200), wc_synthesis
+(worst case) and pcd_synthesis (discrete-time PC at T = 0.4 s) with
+synthesize_on_start; f16_sim logs one run per continuous gain and f16_sim_zoh the
+two PC gains under sampled control at 0.4 s, under runs:=DIR; after compare_after
+seconds it runs `pc-robust compare` on the newest runs there. Usage:
     ros2 launch pc_robust_ros f16_demo_launch.py [model_file:=FILE] [settings_file:=FILE]
         [runs:=DIR] [real_time_factor:=R] [compare_after:=SECONDS]
 
@@ -22,7 +23,11 @@ from launch_ros.actions import Node
 from launch import LaunchDescription
 
 PACKAGE = 'pc_robust_ros'
-DESIGNS = ('pc_synthesis', 'mc_synthesis', 'wc_synthesis')
+DESIGNS = ('pc_synthesis', 'mc_synthesis', 'wc_synthesis', 'pcd_synthesis')
+#: The simulators: continuous control, and sampled control at 0.4 s (config/nodes.yaml).
+SIMULATORS = ('f16_sim', 'f16_sim_zoh')
+#: Runs logged: one per continuous design, two under sampled control.
+RUNS = 5
 
 
 def generate_launch_description():
@@ -34,12 +39,13 @@ def generate_launch_description():
              parameters=[*files, {'synthesize_on_start': True}], output='screen')
         for name in DESIGNS
     ]
-    sim = Node(package=PACKAGE, executable='f16_sim_node', name='f16_sim',
-               parameters=[*files, {'log_dir': runs,
-                                    'real_time_factor': LaunchConfiguration('real_time_factor')}],
-               output='screen')
+    sims = [Node(package=PACKAGE, executable='f16_sim_node', name=name,
+                 parameters=[*files, {'log_dir': runs, 'real_time_factor':
+                                      LaunchConfiguration('real_time_factor')}],
+                 output='screen')
+            for name in SIMULATORS]
     compare = TimerAction(period=LaunchConfiguration('compare_after'), actions=[
-        ExecuteProcess(cmd=['pc-robust', 'compare', '--latest', str(len(DESIGNS)), runs],
+        ExecuteProcess(cmd=['pc-robust', 'compare', '--latest', str(RUNS), runs],
                        output='screen')])
     return LaunchDescription([
         DeclareLaunchArgument('params_file', default_value=os.path.join(config, 'f16.yaml'),
@@ -55,5 +61,5 @@ def generate_launch_description():
                                           'as possible)'),
         DeclareLaunchArgument('compare_after', default_value='30.0',
                               description='seconds before the comparison runs'),
-        sim, *designs, compare,
+        *sims, *designs, compare,
     ])

@@ -385,12 +385,12 @@ def test_demo_launch_arguments_reach_the_nodes(ros, f16_yaml, tmp_path):
     from pc_robust_ros.cli.main import build_parser
 
     assert {n for n, _ in commands} == {'pc_synthesis', 'mc_synthesis', 'wc_synthesis',
-                                        'f16_sim', 'cmd'}
+                                        'pcd_synthesis', 'f16_sim', 'f16_sim_zoh', 'cmd'}
     assert {Path(c[0]).name for n, c in commands if n != 'cmd'} <= set(executables())
     (compare,) = [c for n, c in commands if n == 'cmd']
-    assert compare[:4] == ['pc-robust', 'compare', '--latest', '3'] and compare[4] == str(runs)
+    assert compare[:4] == ['pc-robust', 'compare', '--latest', '5'] and compare[4] == str(runs)
     args = build_parser().parse_args(compare[1:])  # the command it runs takes those options
-    assert args.latest == 3 and args.runs == [runs]
+    assert args.latest == 5 and args.runs == [runs]
     client = rclpy.create_node('demo_launch_client')
     (sim_cmd,) = [c for n, c in commands if n == 'f16_sim']
     (pc_cmd,) = [c for n, c in commands if n == 'pc_synthesis']

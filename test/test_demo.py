@@ -1,4 +1,4 @@
-"""make demo's job, end to end: three design nodes and the simulator over ROS 2, compared."""
+"""make demo's job, end to end: four design nodes and two simulators over ROS 2, compared."""
 
 import json
 import os
@@ -21,15 +21,22 @@ def test_demo_end_to_end(tmp_path):
     out = r.stdout
     for name in ('pc_synthesis', 'mc_synthesis', 'wc_synthesis'):
         assert f'{name}   ok  optimal' in out
+    assert 'pcd_synthesis  ok  optimal' in out and 'sample time 0.4 s' in out
     logged = sorted(p.name for p in runs.glob('*') if (p / 'metadata.yaml').exists())
-    assert len(logged) == 3
-    for design in ('_pc_order5', '_mc_S200_seed0', '_worst_case'):
+    assert len(logged) == 5
+    for design in ('_pc_order5', '_mc_S200_seed0', '_worst_case', '_pc_order5_sampled_T0.4',
+                   '_pc_order5_T0.4'):
         assert sum(n.endswith(design) for n in logged) == 1, logged
     (compare_dir,) = runs.glob('compare_*')
     summary = json.loads((compare_dir / 'compare.json').read_text())
     designs = {d['label']: d for d in summary['designs']}
-    assert set(designs) == {'PC order 5', 'MC S=200 seed 0', 'worst case'}
-    for d in designs.values():
-        assert d['stability']['stable_fraction'] == 1.0
+    assert set(designs) == {'PC order 5', 'MC S=200 seed 0', 'worst case',
+                            'PC order 5 sampled', 'PC order 5 T=0.4 s'}
+    # The comparison the demo is for: at T = 0.4 s the continuous PC gain, sampled,
+    # destabilises every plant; the discrete design keeps every one stable.
+    for label, d in designs.items():
+        assert d['stability']['stable_fraction'] == (0.0 if label == 'PC order 5 sampled'
+                                                     else 1.0), label
+    assert 'Controllers (each gain as it ran' in out
     assert (compare_dir / 'report.md').exists() and (compare_dir / 'mean_square.png').exists()
     assert 'report:' in out and 'demo finished' in out

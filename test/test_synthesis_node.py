@@ -71,6 +71,45 @@ def test_in_process_gain_equals_core(ros, f16_yaml, f16):
         client.destroy_node()
 
 
+def test_sample_time_through_the_service_and_the_report(ros, f16_yaml, f16):
+    """A discrete-time design (T = 0.4 s) over ROS: gain, report and diagnostics say so."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from pc_robust_ros.nodes.synthesis import SynthesisNode
+
+    node = SynthesisNode(parameter_overrides=_overrides(
+        f16_yaml, order=3, sample_time=0.4, worst_case_reference=False))
+    client = rclpy.create_node('sample_time_client')
+    ex = rclpy.executors.MultiThreadedExecutor(num_threads=4)
+    ex.add_node(node)
+    ex.add_node(client)
+    spinner = threading.Thread(target=ex.spin, daemon=True)
+    spinner.start()
+    diags = []
+    client.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    try:
+        gain = Latest(client, Float64MultiArray, '/pc_synthesis/gain')
+        report = Latest(client, String, '/pc_synthesis/report')
+        res = trigger_threaded(client, '/pc_synthesis/synthesize')
+        assert res.success, res.message
+        assert ', sample time 0.4 s, solve ' in res.message
+        assert wait_until(lambda: gain.last is not None and report.last is not None)
+        ref = synthesize(f16, 'pc', order=3, sample_time=0.4, worst_case_reference=False)
+        np.testing.assert_allclose(msg_to_matrix(gain.last), ref.K, rtol=1e-9, atol=1e-12)
+        rep = json.loads(report.last.data)
+        assert rep['sample_time'] == 0.4 and rep['parameters']['sample_time'] == 0.4
+        assert rep['rho'] == pytest.approx(ref.rho, rel=1e-12)
+        assert rep['verification']['max_spectral_radius'] < 0.96
+        assert wait_until(lambda: any(
+            kv.key == 'sample_time' and kv.value == '0.4'
+            for a in diags for st in a.status for kv in st.values), 10)
+    finally:
+        ex.shutdown()
+        node.close()
+        node.destroy_node()
+        client.destroy_node()
+
+
 def trigger_threaded(node, service, timeout=60.0):
     from std_srvs.srv import Trigger
 
@@ -174,10 +213,11 @@ def test_atomic_model_change_and_failures(ros, f16_yaml, tmp_path):
 @pytest.mark.slow  # over 5 s
 def test_busy_and_responsive_during_a_solve(ros, f16_yaml, tmp_path):
     client = rclpy.create_node('busy_client')
-    # Every one of 400 samples imposed: a solve of a second or more.
+    # Every one of 400 samples imposed, in cvxopt: a solve of a second or more (Clarabel
+    # imposes them on an active subset of the blocks and takes 20 ms).
     with running('synthesis_node', '--ros-args', '--params-file', str(f16_yaml),
                  '-r', '__node:=mc_synthesis', '-p', 'mc_synthesis:samples:=400',
-                 '-p', 'mc_synthesis:reduce:=false',
+                 '-p', 'mc_synthesis:reduce:=false', '-p', 'mc_synthesis:solver:=cvxopt',
                  log_dir=tmp_path):
         from std_srvs.srv import Trigger
 

@@ -1,9 +1,13 @@
 """``pc-robust demo``: the main job, end to end, on the embedded F-16 model.
 
 1. start ``pc_synthesis`` (PC, order 5), ``mc_synthesis`` (MC, S = 200, seed 0),
-   ``wc_synthesis`` (worst case) and ``f16_sim`` as ROS 2 processes on loopback;
-2. call the three ``~/synthesize`` services over ROS;
-3. let the simulator log one run per design under ``runs/``;
+   ``wc_synthesis`` (worst case), ``pcd_synthesis`` (discrete-time PC for a
+   controller sampled every 0.4 s), ``f16_sim`` and ``f16_sim_zoh`` (the same
+   plants under sampled control at 0.4 s) as ROS 2 processes on loopback;
+2. call the four ``~/synthesize`` services over ROS;
+3. let the simulators log one run per design under ``runs/``: the three
+   continuous designs, then the continuous PC gain sampled at 0.4 s next to the
+   discrete design;
 4. compare the runs (``pc-robust compare``) and print the table and the paths
    of the report and plots;
 5. shut everything down cleanly, also on Ctrl-C.
@@ -27,9 +31,13 @@ from .common import params_arg, params_file
 
 __all__ = ['DESIGNS', 'run_demo', 'add_arguments', 'run']
 
-#: The synthesis nodes of the demo, as in config/f16.yaml.
-DESIGNS = ('pc_synthesis', 'mc_synthesis', 'wc_synthesis')
+#: The synthesis nodes of the demo, as in config/nodes.yaml.
+DESIGNS = ('pc_synthesis', 'mc_synthesis', 'wc_synthesis', 'pcd_synthesis')
 _SIM = 'f16_sim'
+#: The simulator of sampled control (controller_sample_time 0.4 s) and its runs.
+_SIM_ZOH = 'f16_sim_zoh'
+#: Runs of the demo: one per continuous design, two under sampled control.
+_RUNS = 5
 
 
 def _environment() -> dict[str, str]:
@@ -81,10 +89,15 @@ class _Processes:
 
 
 def _new_runs(runs_dir: Path, before: set[str]) -> list[Path]:
-    """Return the runs finished since the start, in the order of DESIGNS (PC, MC, worst case)."""
+    """Return the runs finished since the start: PC, MC, worst case, then sampled control."""
     def rank(p: Path) -> tuple[int, str]:
+        # Continuous runs first (PC, MC, worst case), then the sampled-control pair.
+        if '_sampled_T' in p.name:
+            return 3, p.name
+        if '_T' in p.name.split('_pc_order')[-1]:
+            return 4, p.name
         kinds = ('_pc_order', '_mc_S', '_worst_case')
-        return next((i for i, k in enumerate(kinds) if k in p.name), len(kinds)), p.name
+        return next((i for i, k in enumerate(kinds) if k in p.name), 5), p.name
 
     return sorted((p for p in runs_dir.glob('*') if p.is_dir() and p.name not in before
                    and (p / 'metadata.yaml').exists()), key=rank)
@@ -132,9 +145,10 @@ def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float 
         for name in DESIGNS:
             procs.start(name, 'synthesis_node', ['--ros-args', *files, '-r', f'__node:={name}'])
         # As fast as it can (a node's default is real time, for ros2 topic hz and echo).
-        procs.start(_SIM, 'f16_sim_node', ['--ros-args', *files, '-p',
-                                           f'{_SIM}:log_dir:={runs_dir}', '-p',
-                                           f'{_SIM}:real_time_factor:=0.0'])
+        for sim in (_SIM, _SIM_ZOH):
+            procs.start(sim, 'f16_sim_node', ['--ros-args', *files, '-r', f'__node:={sim}',
+                                              '-p', f'{sim}:log_dir:={runs_dir}', '-p',
+                                              f'{sim}:real_time_factor:=0.0'])
         clients = {name: node.create_client(Trigger, f'/{name}/synthesize') for name in DESIGNS}
         gains: dict[str, Any] = {}
         for name in DESIGNS:
@@ -170,13 +184,15 @@ def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float 
                 K = msg_to_matrix(gains[name], shape=(model.m, model.n))
                 rows = ' ; '.join(' '.join(f'{v:10.4g}' for v in row) for row in K)
                 print(f'  {name:14s} {rows}')
-        print(f'{_SIM}: simulating the sample plants under each gain, logging to {runs_dir}')
+        print(f'{_SIM}: simulating the sample plants under each continuous gain; {_SIM_ZOH}: '
+              'the PC gains under sampled control at 0.4 s (zero-order hold), the '
+              f'continuous one and the discrete one; logging to {runs_dir}')
         end = t_start + timeout_s
         runs: list[Path] = []
-        while len(runs) < len(DESIGNS):
+        while len(runs) < _RUNS:
             procs.check()
             if time.monotonic() > end:
-                raise RuntimeError(f'only {len(runs)} of {len(DESIGNS)} runs were logged in time')
+                raise RuntimeError(f'only {len(runs)} of {_RUNS} runs were logged in time')
             rclpy.spin_once(node, timeout_sec=0.2)
             runs = _new_runs(runs_dir, before)
         for r in runs:

@@ -29,7 +29,7 @@ _SYNTH_FLAGS = {
     'decay_rate': 'decay_rate', 'maximize_decay': 'maximize_decay',
     'cost_bound': 'cost_bound', 'formulation': 'formulation', 'reduce': 'reduce',
     'scenario_beta': 'scenario_beta', 'solver': 'solver',
-    'worst_case_reference': 'worst_case_reference',
+    'worst_case_reference': 'worst_case_reference', 'sample_time': 'sample_time',
 }
 
 
@@ -48,6 +48,8 @@ def _design_args(p: argparse.ArgumentParser, theorem: bool = True) -> None:
     p.add_argument('--solver', metavar='{auto,clarabel,cvxopt,cvxpy:NAME}',
                    help=tab['solver'].description)
     p.add_argument('--scenario-beta', type=float, help=tab['scenario_beta'].description)
+    p.add_argument('--sample-time', type=float, metavar='T',
+                   help=tab['sample_time'].description)
     if theorem:
         p.add_argument('--no-worst-case-reference', dest='worst_case_reference',
                        action='store_const', const=False, default=None,
@@ -87,8 +89,14 @@ def print_result(r: SynthesisResult, model: Any, what: str) -> None:
         print(f'  tr Y          {r.trace_y:.6f}')
     if r.p_norm is not None:
         print(f'  ||P||         {r.p_norm:.6g}')
+    if r.sample_time:
+        how = ('zero-order hold of the continuous model' if model.sample_time == 0 else
+               'the model is discrete-time')
+        print(f'  sample time   {r.sample_time:g} s, u_k = K x_k held between samples ({how})')
     if r.alpha is not None:
         print(f'  alpha         {r.alpha:.6g}  (decay rate of E[x^T P x] that P certifies)')
+    if r.rho is not None:
+        print(f'  rho           {r.rho:.6g}  (E[x^T P x] shrinks by at least rho^2 a step)')
     if r.K is not None:
         print(f'  K             {_fmt_matrix(r.K, " " * 16)}')
     pts = b.get('points')
@@ -106,9 +114,11 @@ def print_result(r: SynthesisResult, model: Any, what: str) -> None:
     if r.certified_region and r.certified_region.get('kind') == 'sample':
         cr = r.certified_region
         n = cr['samples']
+        lmi = ('A_cl^T P A_cl <= exp(-alpha T) P' if r.sample_time else
+               'A_cl^T P + P A_cl + alpha P <= 0')
         print(f'  certified     mass {r.certified_mass:.6g} on a seeded sample: '
-              f'{round(r.certified_mass * n)} of {n} plants satisfy A_cl^T P + P A_cl + '
-              f'alpha P <= 0, robustly stable {cr["robustly_stable_fraction"]:.6g};')
+              f'{round(r.certified_mass * n)} of {n} plants satisfy {lmi}, '
+              f'robustly stable {cr["robustly_stable_fraction"]:.6g};')
         print(f'                mass >= {cr["mass_lower_bound"]:.6g} at '
               f'{cr["confidence"]:g} confidence (Clopper-Pearson). Why sampled: '
               f'{cr["description"].split(";")[0]}')
@@ -129,10 +139,18 @@ def print_result(r: SynthesisResult, model: Any, what: str) -> None:
     if r.worst_case_gap is None and str(v.get('worst_case_reference', '')).startswith('not'):
         print(f'  worst case    {v["worst_case_reference"]}')
     if r.worst_case_gap is not None:
-        kind = 'vertex' if model.affine else 'grid'
+        # A held plant is never affine in Δ: its worst case is on a grid.
+        held = bool(r.sample_time) and not model.discrete
+        kind = 'vertex' if model.affine and not held else 'grid'
         print(f'  worst case    {100 * r.worst_case_gap:.4g}% less conservative than the '
               f'worst-case ({kind}) design')
-    if 'max_real_eig' in v:
+    if v.get('max_spectral_radius') is not None:
+        stable = 'robustly stable' if v['robustly_stable'] else 'NOT stable everywhere'
+        print(f'  verification  max |eig(A_d+B_d K)| = {v["max_spectral_radius"]:.6g} on the '
+              f'{v["verification_set"]}: {stable}')
+        print(f'                E[tr P_Δ(K)] = {v["expected_cost"]:.6g} '
+              f'({v["expected_cost_method"]}; Stein equations)')
+    elif v.get('max_real_eig') is not None:
         stable = 'robustly stable' if v['robustly_stable'] else 'NOT stable everywhere'
         print(f'  verification  max Re eig(A+BK) = {v["max_real_eig"]:.6g} on the '
               f'{v["verification_set"]}: {stable}')
@@ -159,6 +177,8 @@ def run_synthesize(args: argparse.Namespace) -> int:
                 f'{settings["theorem"]}, objective {solved}')
         if str(solved) != str(settings['objective']):
             head += f' (asked: {settings["objective"]})'
+        if r.sample_time:
+            head += f', discrete time T = {r.sample_time:g} s'
 
         print_result(r, model, head)
     return 0 if r.ok else 1
@@ -201,15 +221,13 @@ def run_analyze(args: argparse.Namespace) -> int:
                 truncation=settings['truncation'], samples=settings['samples'],
                 seed=settings['seed'], formulation=settings['formulation'],
                 reduce=settings['reduce'], solver=settings['solver'],
-                scenario_beta=settings['scenario_beta'])
+                scenario_beta=settings['scenario_beta'], sample_time=settings['sample_time'])
     if args.json:
         print_json(r.to_dict())
     else:
         print_result(r, model, f'{read.names} (model {model.hash}): Theorem 1 analysis, '
                                 f'method {settings["method"]}')
     return 0 if r.ok else 1
-
-
 
 
 def add_synthesize_arguments(p: argparse.ArgumentParser) -> None:

@@ -204,10 +204,15 @@ class SynthesisNode(Node):
         if last is not None:
             v = last.get('verification') or {}
             mre = v.get('max_real_eig')
+            rad = v.get('max_spectral_radius')
+            # A stability margin either way: -max Re λ, or 1 - max |λ| in discrete time.
+            margin = (None if mre is None else -mre) if rad is None else 1.0 - rad
             values.update({
                 'status': last.get('status'), 'solve_time_s': last.get('solve_time_s'),
-                'verification_margin': None if mre is None else -mre,
-                'max_real_eig': mre, 'trace_y': last.get('trace_y'),
+                'sample_time': last.get('sample_time'),
+                'verification_margin': margin,
+                'max_real_eig': mre, 'max_spectral_radius': rad,
+                'trace_y': last.get('trace_y'),
                 'p_norm': last.get('p_norm'), 'certified_mass': last.get('certified_mass'),
                 'scenario_epsilon': last.get('scenario_epsilon'),
                 'method': last.get('method'), 'model_hash': last.get('model_hash'),
@@ -232,8 +237,10 @@ class SynthesisNode(Node):
 def _one_line(result: dict[str, Any]) -> str:
     status = result.get('status')
     if status == Status.OPTIMAL and result.get('trace_y') is not None:
+        T = result.get('sample_time') or 0
         return (f'{status}: tr Y = {result["trace_y"]:.6f}, ||P|| = {result["p_norm"]:.2f}, '
-                f'solve {1e3 * result["solve_time_s"]:.1f} ms ({result.get("solver")})')
+                + (f'sample time {T:g} s, ' if T else '')
+                + f'solve {1e3 * result["solve_time_s"]:.1f} ms ({result.get("solver")})')
     reason = str(result.get('reason') or '').splitlines()[0] if result.get('reason') else ''
     return f'{status}: {reason}'[:500]
 

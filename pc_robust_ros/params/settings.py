@@ -140,9 +140,14 @@ SYNTHESIS_SETTINGS: tuple[Setting, ...] = (
     Setting('theorem', 'integer', 3,
             '3: optimal gain (Theorem 3); 2: a gain with a certified decay rate (Theorem 2)',
             choices=(2, 3)),
+    Setting('sample_time', 'double', 0.0,
+            'controller sample time T in seconds (0: continuous-time design; > 0: discrete '
+            'time, the plant held by zero-order hold over T unless the model is already '
+            'discrete at T)', low=0.0, high=1e6),
     Setting('decay_rate', 'double', 0.0,
             'certified decay rate alpha of E[V] (0: none; required > 0 for theorem 2 '
-            'unless maximize_decay)', low=0.0, high=1e6),
+            'unless maximize_decay); in discrete time E[V] shrinks by exp(-alpha T) a step',
+            low=0.0, high=1e6),
     Setting('maximize_decay', 'bool', False,
             'theorem 2: find the largest certified decay rate instead of meeting decay_rate'),
     Setting('cost_bound', 'double', 10.0,
@@ -212,6 +217,10 @@ SIM_SETTINGS: tuple[Setting, ...] = (
             'row-major); unset: identity'),
     Setting('dt', 'double', 0.01, 'simulation step in seconds (exact discretisation)',
             low=1e-9, high=1e6),
+    Setting('controller_sample_time', 'double', 0.0,
+            'run every gain as a sampled controller: read the state, hold u = Kx for this '
+            'many seconds (0: a continuous gain acts continuously and a discrete gain at the '
+            'sample time of its design); a multiple of dt', low=0.0, high=1e6),
     Setting('duration', 'double', 10.0, 'simulated seconds per run', low=1e-9, high=1e9),
     Setting('publish_rate', 'double', 0.0,
             'steps published per wall-clock second (0: use real_time_factor)', low=0.0,

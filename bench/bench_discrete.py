@@ -1,0 +1,48 @@
+"""Discrete-time PC design of the F-16 at T = 0.1 s (zero-order hold), orders 1..10.
+
+For each order, in one warm process:
+
+- ``design_wall_s``: ``pc_dlqr`` without verification and worst-case reference (the
+  Galerkin projection by growing Gauss rules, the coupled LMI, the certificate check);
+- ``wall_s``: the whole ``pc_dlqr`` call (verification on the 2001-point grid, the
+  sampled certificate, the worst-case grid reference, cached after the first order);
+- ``solve_s``: time in the solvers; the solver and its detail.
+
+Target: design_wall_s <= 0.5 s at order 10.
+"""
+
+import json
+import resource
+import time
+
+
+def emit(**kw):
+    print(json.dumps(kw), flush=True)
+
+
+def main():
+    from pc_robust_ros.core import pc_dlqr
+    from pc_robust_ros.params import load_model
+
+    model = load_model()
+    pc_dlqr(model, 0.1, order=1, worst_case_reference=False, verify=False)  # warm up
+    for order in range(1, 11):
+        t0 = time.perf_counter()
+        r = pc_dlqr(model, 0.1, order=order, worst_case_reference=False, verify=False)
+        design = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        full = pc_dlqr(model, 0.1, order=order)
+        wall = time.perf_counter() - t0
+        log = r.verification.get('solver_log', [])
+        emit(bench='discrete_f16_T0.1', order=order, status=str(r.status), solver=r.solver,
+             solver_log=log[-1] if log else '', trace_y=r.trace_y, rho=r.rho,
+             max_spectral_radius=full.verification.get('max_spectral_radius'),
+             solve_s=round(r.solve_time_s, 4), design_wall_s=round(design, 4),
+             wall_s=round(wall, 4),
+             peak_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1))
+    emit(bench='discrete_f16_T0.1', target='design_wall_s <= 0.5 s at order 10',
+         met=design <= 0.5, design_wall_s_order10=round(design, 4))
+
+
+if __name__ == '__main__':
+    main()
