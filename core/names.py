@@ -57,6 +57,9 @@ class Method(Choice):
     MC = 'mc'
     #: The vertices of the support box (the limit both converge to).
     WORST_CASE = 'worst_case'
+    #: Discrete time only: the lower-bound PC design of Tadiparthi and Bhattacharya
+    #: (:mod:`pc_robust_ros.core.lower_bound`), for comparison.
+    PC_LOWER_BOUND = 'pc_lower_bound'
 
 
 class Objective(Choice):

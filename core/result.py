@@ -47,6 +47,9 @@ def _method_name(report: Any, for_path: bool) -> str | None:
         return None
     if method is Method.PC:
         return f'pc_order{report.get("order")}' if for_path else f'PC order {report.get("order")}'
+    if method is Method.PC_LOWER_BOUND:
+        return (f'pc_lb_order{report.get("order")}' if for_path else
+                f'PC lower bound order {report.get("order")}')
     if method is Method.MC:
         s, seed = report.get('samples'), report.get('seed')
         return f'mc_S{s}_seed{seed}' if for_path else f'MC S={s} seed {seed}'

@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 
 from .errors import SynthesisError
 from .galerkin import GalerkinModel
+from .lower_bound import lower_bound_design
 from .model import UncertainModel
 from .names import Formulation, Lmi, Method, Objective, Status, Truncation, choice
 from .problem import Problem, blocks_info, pose
@@ -88,7 +89,8 @@ def with_sample_time(model: UncertainModel, sample_time: Any) -> UncertainModel:
 
 def check_order(method: Method, order: Any) -> None:
     """Raise ValueError unless a PC design's ``order`` is an integer >= 0."""
-    if method is Method.PC and (not isinstance(order, (int, np.integer)) or order < 0):
+    if method in (Method.PC, Method.PC_LOWER_BOUND) and (
+            not isinstance(order, (int, np.integer)) or order < 0):
         raise ValueError(f'order must be an integer >= 0, got {order!r}')
 
 
@@ -222,8 +224,11 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
         The uncertain model.
     method
         ``'pc'`` (polynomial chaos, the paper), ``'mc'`` (the LMIs at ``samples``
-        plants drawn with ``seed``) or ``'worst_case'`` (the vertices of the
-        support box; a grid for non-affine dependence).
+        plants drawn with ``seed``), ``'worst_case'`` (the vertices of the
+        support box; a grid for non-affine dependence), or, in discrete time only,
+        ``'pc_lower_bound'`` (the lower-bound design of Tadiparthi and Bhattacharya,
+        :mod:`~pc_robust_ros.core.lower_bound`, for comparison: its K carries no
+        guarantee, and the result is ``failed`` unless Theorem 1 certifies it).
     order, truncation
         PC order and basis truncation (``'total'`` or ``'tensor'``).
     samples, seed
@@ -304,6 +309,11 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
                          'discrete-time design uses auto, split or coupled')
     A0, B0 = model.nominal()
     check_stabilizable(A0, B0, 'the mean of Δ', discrete=model.discrete)
+    if method_ is Method.PC_LOWER_BOUND:
+        if theorem != 3 or decay_rate > 0:
+            raise ValueError('method pc_lower_bound is the LQR-like design of Theorem 3 '
+                             'without a decay rate; use theorem 3 and decay_rate 0')
+        return lower_bound_design(model, order, truncation_, verify=verify)
 
     problem = pose(model, method_, order=order, truncation=truncation_, samples=samples,
                    seed=seed, formulation=formulation_, theorem=theorem, reduce=reduce)

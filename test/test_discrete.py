@@ -267,3 +267,71 @@ def test_analyze_on_the_command_line_with_a_sample_time(tmp_path):
                        capture_output=True, text=True)
     # The same gain as a continuous controller: Theorem 1 in continuous time.
     assert c.returncode == 0 and 'rho' not in c.stdout
+
+
+def test_the_lower_bound_design_of_the_anchor(f16):
+    """Both steps against independent cvxpy formulations, and what its K certifies."""
+    import cvxpy as cp
+
+    from pc_robust_ros.core.lower_bound import galerkin_riccati
+
+    # Step 1 as the anchor poses it: max tr P over a full P with the Riccati LMI. Its
+    # optimum is the stabilising DARE solution (the maximal solution of the inequality),
+    # which the package computes by scipy's DARE solver. Checked on the well-scaled
+    # random model (the F-16's P̄ spans too many decades for a plain SDP: both CVXOPT
+    # and Clarabel fail there).
+    model = _affine_model()
+    discrete = UncertainModel(model.parameters, model.A, model.B, model.Q, model.R,
+                              model.states, model.inputs, sample_time=1.0)
+    for order in (1, 2):
+        gal = galerkin(discrete, generate_expansion(order, discrete.densities))
+        Pbar, residual = galerkin_riccati(gal.Abar, gal.Bbar, gal.Qbar, gal.Rbar)
+        assert abs(residual) < 1e-12
+        Ab, Bb = gal.Abar, gal.Bbar
+        P = cp.Variable(Pbar.shape, symmetric=True)
+        M = cp.bmat([[Ab.T @ P @ Ab + gal.Qbar - P, Ab.T @ P @ Bb],
+                     [Bb.T @ P @ Ab, gal.Rbar + Bb.T @ P @ Bb]])
+        prob = cp.Problem(cp.Maximize(cp.trace(P)), [0.5 * (M + M.T) >> 0])
+        prob.solve(solver='CLARABEL')
+        assert prob.status == 'optimal'
+        assert np.trace(Pbar) == pytest.approx(prob.value, rel=1e-7)
+    held = f16.held(0.1)
+    gal = galerkin(held, generate_expansion(1, held.densities))
+    Pbar, _ = galerkin_riccati(gal.Abar, gal.Bbar, gal.Qbar, gal.Rbar)
+    Ab, Bb = gal.Abar, gal.Bbar
+    # Step 2: the fit of I ⊗ K to -Z, posed in cvxpy (sum of squares, H^(1/2) weighted).
+    r = synthesize(f16, 'pc_lower_bound', order=1, sample_time=0.1, verify=False)
+    H = gal.Rbar + Bb.T @ Pbar @ Bb
+    Z = np.linalg.solve(H, Bb.T @ Pbar @ Ab)
+    K = cp.Variable((f16.m, f16.n))
+    Hh = np.linalg.cholesky(H).T
+    fit = cp.Problem(cp.Minimize(cp.sum_squares(Hh @ (cp.kron(np.eye(gal.terms), K) + Z))))
+    fit.solve(solver='CLARABEL')
+    assert np.abs(r.K - K.value).max() <= 1e-6 * np.abs(K.value).max()
+    # At T = 0.4 s and order 5 its K happens to be EMS-stabilising, and stable on the grid.
+    lb = synthesize(f16, 'pc_lower_bound', order=5, sample_time=0.4)
+    v = lb.verification
+    assert lb.ok and v['ems_stabilising'] and v['robustly_stable']
+    assert lb.rho == pytest.approx(v['theorem1_rho']) and lb.rho < 1
+    assert v['lower_bound_trace_p'] > 0 and lb.trace_y is None
+    with pytest.raises(ValueError, match=r'^method pc_lower_bound is a discrete-time design'):
+        synthesize(f16, 'pc_lower_bound')
+
+
+def test_discrete_theorem2_and_min_trace_p(f16):
+    by_y = pc_dlqr(f16, 0.4, order=3, **FAST)
+    by_p = pc_dlqr(f16, 0.4, order=3, objective='trace_p', **FAST)
+    assert by_p.ok and by_p.verification['objective'] == 'trace_p'
+    assert by_p.verification['trace_p'] < by_y.verification['trace_p']
+    # Theorem 2: E[xᵀPx] shrinks by exp(-alpha T) a step at least, alpha = 0.1 /s.
+    d = pc_dlqr(f16, 0.4, order=3, theorem=2, decay_rate=0.1, **FAST)
+    assert d.ok and d.alpha >= 0.1 * (1 - 1e-6)
+    assert d.rho <= math.exp(-0.5 * 0.1 * 0.4) * (1 + 1e-9)
+    held = f16.held(0.4)
+    gal = galerkin(held, generate_expansion(3, held.densities))
+    Acl = gal.Abar + gal.Bbar @ np.kron(np.eye(gal.terms), d.K)
+    Pb = np.kron(np.eye(gal.terms), d.P)
+    # The certificate itself, on the Galerkin system: Ā_clᵀ P̄ Ā_cl ⪯ ρ² P̄.
+    Ph = np.linalg.inv(np.linalg.cholesky(Pb))
+    lam = np.linalg.eigvalsh(Ph @ Acl.T @ Pb @ Acl @ Ph.T).max()
+    assert lam <= d.rho ** 2 * (1 + 1e-9)

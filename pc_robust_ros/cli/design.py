@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from pc_robust_ros.core import SynthesisError, SynthesisResult, analyze, synthesize
+from pc_robust_ros.core import Method, SynthesisError, SynthesisResult, analyze, synthesize
 from pc_robust_ros.params import (
     SYNTHESIS_SETTINGS,
     design_arguments,
@@ -99,6 +99,12 @@ def print_result(r: SynthesisResult, model: Any, what: str) -> None:
         print(f'  rho           {r.rho:.6g}  (E[x^T P x] shrinks by at least rho^2 a step)')
     if r.K is not None:
         print(f'  K             {_fmt_matrix(r.K, " " * 16)}')
+    if 'lower_bound_trace_p' in v:
+        cert = ('EMS-stabilising (Theorem 1: rho = '
+                f'{v["theorem1_rho"]:.6g})' if v.get('ems_stabilising') else
+                'NOT certified by Theorem 1' if 'ems_stabilising' in v else 'not checked')
+        print(f'  lower bound   tr P̄ = {v["lower_bound_trace_p"]:.6g} (Galerkin Riccati LMI '
+              f'residual {v["riccati_lmi_residual"]:.2g}); the fitted K is {cert}')
     pts = b.get('points')
     kept = b.get('hull_vertices')
     sizes = sorted(set(b.get('sizes', [])))
@@ -173,10 +179,14 @@ def run_synthesize(args: argparse.Namespace) -> int:
     else:
         # The objective actually solved: max tr Y can be degenerate and switch to min tr P.
         solved = r.verification.get('objective') or settings['objective']
-        head = (f'{read.names} (model {model.hash}): method {settings["method"]}, theorem '
-                f'{settings["theorem"]}, objective {solved}')
-        if str(solved) != str(settings['objective']):
-            head += f' (asked: {settings["objective"]})'
+        if r.method == Method.PC_LOWER_BOUND:
+            head = (f'{read.names} (model {model.hash}): method {settings["method"]}, max tr '
+                    'of a full P̄ on the Galerkin system, K fitted')
+        else:
+            head = (f'{read.names} (model {model.hash}): method {settings["method"]}, '
+                    f'theorem {settings["theorem"]}, objective {solved}')
+            if str(solved) != str(settings['objective']):
+                head += f' (asked: {settings["objective"]})'
         if r.sample_time:
             head += f', discrete time T = {r.sample_time:g} s'
 

@@ -123,7 +123,8 @@ SYNTHESIS_SETTINGS: tuple[Setting, ...] = (
     MODEL_FILE_SETTING,
     Setting('method', 'string', 'pc',
             'design method: pc (polynomial chaos), mc (Monte-Carlo samples), '
-            'worst_case (vertices of the support box)',
+            'worst_case (vertices of the support box), pc_lower_bound (discrete time only: '
+            'the lower-bound PC design of Tadiparthi and Bhattacharya, for comparison)',
             choices=Method.values()),
     Setting('order', 'integer', 5, 'polynomial-chaos order p (method pc)', low=0, high=60),
     Setting('truncation', 'string', 'total',
