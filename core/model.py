@@ -318,7 +318,12 @@ class UncertainModel:
 
     def continuous_model(self) -> UncertainModel:
         """Return the continuous model a held model discretises (self otherwise)."""
-        return replace(self, sample_time=0.0, hold=False) if self.hold else self
+        return self._continuous if self.hold else self
+
+    @cached_property
+    def _continuous(self) -> UncertainModel:
+        # One object, so that its parsed structure is built once, not at every plant.
+        return replace(self, sample_time=0.0, hold=False)
 
     # -- sizes --------------------------------------------------------------
     @property
