@@ -188,7 +188,19 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
                                sample_time=model.sample_time, **base)
     if discrete:
         # Feasible at ρ = 1 (hi); the smallest feasible ρ lies in [spectral radius, 1].
+        # The spectral radius of the closed loop is a lower bound that is often nearly
+        # tight (5.7e-9 apart for the F-16 at T = 0.1 s, order 2), so the bracket is
+        # first narrowed from below: 3-6 solves instead of about 24.
         lo, hi, best = eig_max, 1.0, out0
+        for gap in (1e-6, 1e-4, 1e-2):
+            trial = eig_max * (1.0 + gap)
+            if trial >= hi:
+                break
+            ok, out, _ = feasible(trial)
+            if ok:
+                hi, best = trial, out
+                break
+            lo = trial
         while hi - lo > BISECTION_RTOL * hi:
             mid = 0.5 * (lo + hi)
             ok, out, _ = feasible(mid)
