@@ -201,26 +201,13 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
                 hi, best = trial, out
                 break
             lo = trial
-        while hi - lo > BISECTION_RTOL * hi:
-            mid = 0.5 * (lo + hi)
-            ok, out, _ = feasible(mid)
-            if ok:
-                hi, best = mid, out
-            else:
-                lo = mid
+        hi, lo, best = _bisect(feasible, hi, lo, best)
         rho = hi
         lo, hi = -2.0 * math.log(rho) / model.sample_time, -2.0 * math.log(max(lo, 1e-300)) \
             / model.sample_time
         level = rho
     else:
-        lo, best = 0.0, out0
-        while hi - lo > BISECTION_RTOL * hi:
-            mid = 0.5 * (lo + hi)
-            ok, out, _ = feasible(mid)
-            if ok:
-                lo, best = mid, out
-            else:
-                hi = mid
+        lo, hi, best = _bisect(feasible, 0.0, hi, out0)
         level = lo
     assert best is not None and best.x is not None
     Pz = sym_from_coords(best.x[V.slices['p']], n)
@@ -238,3 +225,21 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
         status=Status.OPTIMAL, reason='; '.join(notes), solver=best.solver,
         solve_time_s=total, blocks=blocks, verification=verification, certified_region=region,
         certified_mass=mass, scenario_epsilon=eps, sample_time=model.sample_time, **base)
+
+
+def _bisect(feasible: Any, good: float, bad: float, best: Any) -> tuple[float, float, Any]:
+    """Bisect between a feasible level ``good`` and an infeasible one ``bad``.
+
+    Either may be the larger (the decay rate grows towards infeasibility, the
+    decay factor ρ shrinks towards it). Stops when they are within BISECTION_RTOL of
+    the larger; returns the last feasible level, the last infeasible one, and the
+    solve that proved the feasible one.
+    """
+    while abs(good - bad) > BISECTION_RTOL * max(abs(good), abs(bad)):
+        mid = 0.5 * (good + bad)
+        ok, out, _ = feasible(mid)
+        if ok:
+            good, best = mid, out
+        else:
+            bad = mid
+    return good, bad, best
