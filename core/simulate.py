@@ -54,7 +54,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .expm import expm_batched
 from .model import UncertainModel, check_shape
+from .zoh import zoh
 
 __all__ = [
     'BatchSimulator',
@@ -84,9 +86,6 @@ _X0_FLOOR = 1e-12
 #: Relative tolerance of "the sample time is a whole number of steps" (rounding of
 #: decimal inputs such as 0.3 / 0.1).
 SAMPLE_TIME_RTOL = 1e-9
-
-#: Plants discretised at once by :func:`discretize_zoh` (bounds its memory).
-_ZOH_CHUNK = 1 << 14
 
 
 def _check_deltas(model: UncertainModel, deltas: Any) -> FloatArray:
@@ -311,19 +310,9 @@ def discretize_zoh(model: UncertainModel, deltas: Any, h: float
     """
     hh = _check_dt(h)
     A, B = _continuous(model, 'discretize_zoh').matrices(_check_deltas(model, deltas))
-    S, n, m = B.shape
-    Phi, Gamma = np.empty((S, n, n)), np.empty((S, n, m))
-    # In chunks of plants: the exponential's temporaries are a dozen (S, n+m, n+m) arrays.
-    for lo in range(0, S, _ZOH_CHUNK):
-        hi = min(S, lo + _ZOH_CHUNK)
-        F = np.zeros((hi - lo, n + m, n + m))
-        F[:, :n, :n] = A[lo:hi] * hh
-        F[:, :n, n:] = B[lo:hi] * hh
-        # As in discretize(): an overflow is a diverging plant, flagged by the simulator.
-        with np.errstate(over='ignore', invalid='ignore'):
-            E = expm_batched(F)
-        Phi[lo:hi], Gamma[lo:hi] = E[:, :n, :n], E[:, :n, n:]
-    return Phi, Gamma
+    # As in discretize(): an overflow is a diverging plant, flagged by the simulator.
+    with np.errstate(over='ignore', invalid='ignore'):
+        return zoh(A, B, hh)
 
 
 def sampled_loop_exponents(model: UncertainModel, K: Any, deltas: Any, sample_time: float
@@ -358,51 +347,6 @@ def sampled_loop_exponents(model: UncertainModel, K: Any, deltas: Any, sample_ti
         if finite.any():
             rho[finite] = np.abs(np.linalg.eigvals(M[finite])).max(axis=1)
         return np.log(rho) / T
-
-
-# Padé [13/13] coefficients and the scaling threshold θ_13 of Higham (2005), Table 2.3.
-_PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
-           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
-           40840800.0, 960960.0, 16380.0, 182.0, 1.0)
-_THETA13 = 5.371920351148152
-
-
-def _mm(a: FloatArray, b: FloatArray) -> FloatArray:
-    return np.einsum('sij,sjk->sik', a, b)
-
-
-def expm_batched(A: Any) -> FloatArray:
-    """Return ``expm(A_s)`` for a stack of square matrices, shape ``(S, n, n)``.
-
-    Scaling and squaring with the Padé [13/13] approximant (Higham 2005, SIAM J. Matrix
-    Anal. Appl. 26(4), Algorithm 2.3, its m = 13 branch), each matrix scaled by its own
-    power of two. The products are numpy einsum loops rather than BLAS calls: for many
-    small matrices a multithreaded BLAS (as ``scipy.linalg.expm`` uses) can be slower by
-    orders of magnitude on a loaded machine. Agrees with ``scipy.linalg.expm`` to
-    rounding.
-    """
-    M = np.array(A, dtype=float)
-    if M.ndim != 3 or M.shape[1] != M.shape[2]:
-        raise ValueError(f'A must be a stack of square matrices (S, n, n), got {M.shape}')
-    S, n, _ = M.shape
-    norm1 = np.abs(M).sum(axis=1).max(axis=1)
-    s = np.ceil(np.log2(np.maximum(norm1, np.finfo(float).tiny) / _THETA13))
-    s = np.clip(np.nan_to_num(s, nan=0.0, posinf=1023.0), 0, 1023).astype(np.int64)
-    M /= np.ldexp(1.0, s)[:, None, None]
-    b = _PADE13
-    eye = np.broadcast_to(np.eye(n), M.shape)
-    A2 = _mm(M, M)
-    A4 = _mm(A2, A2)
-    A6 = _mm(A2, A4)
-    U = _mm(M, _mm(A6, b[13] * A6 + b[11] * A4 + b[9] * A2)
-            + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * eye)
-    V = (_mm(A6, b[12] * A6 + b[10] * A4 + b[8] * A2)
-         + b[6] * A6 + b[4] * A4 + b[2] * A2 + b[0] * eye)
-    X = np.linalg.solve(V - U, V + U)
-    for k in range(int(s.max()) if S else 0):
-        sq = s > k
-        X[sq] = _mm(X[sq], X[sq])
-    return np.ascontiguousarray(X)
 
 
 def draw_deltas(rng: np.random.Generator, model: UncertainModel, samples: int) -> FloatArray:

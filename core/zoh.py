@@ -24,8 +24,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from .expm import expm_batched
 from .model import DependenceTerm, Structure
-from .simulate import expm_batched
 
 if TYPE_CHECKING:
     from .model import UncertainModel

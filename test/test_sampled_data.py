@@ -192,14 +192,14 @@ def test_a_discrete_time_model_is_stepped_at_its_own_period():
 
 def test_plants_are_discretised_in_chunks_to_bound_memory(f16, monkeypatch):
     import pc_robust_ros.analysis.metrics as metrics
-    import pc_robust_ros.core.simulate as simulate_module
+    import pc_robust_ros.core.zoh as zoh_module
 
     deltas = np.linspace(-1, 1, 7)[:, None]
     x0 = np.ones((7, f16.n))
     K = np.array([[-0.03, 0.3, 0.3, 1.0, -0.006], [-4.8, 5.7, 440.0, 350.0, -1.0]])
     whole = discretize_zoh(f16, deltas, 0.1)
     cost = metrics.sampled_lyapunov_costs(f16, K, deltas, x0, 0.1)
-    monkeypatch.setattr(simulate_module, '_ZOH_CHUNK', 3)
+    monkeypatch.setattr(zoh_module, 'ZOH_CHUNK', 3)  # the hold discretize_zoh uses
     monkeypatch.setattr(metrics, '_CHUNK', 2)
     for a, b in zip(whole, discretize_zoh(f16, deltas, 0.1), strict=True):
         np.testing.assert_array_equal(a, b)
