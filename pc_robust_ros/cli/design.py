@@ -150,18 +150,16 @@ def print_result(r: SynthesisResult, model: Any, what: str) -> None:
         kind = 'vertex' if model.affine and not held else 'grid'
         print(f'  worst case    {100 * r.worst_case_gap:.4g}% less conservative than the '
               f'worst-case ({kind}) design')
-    if v.get('max_spectral_radius') is not None:
+    # Discrete time: the spectral radius and the Stein equations; else max Re λ, Lyapunov.
+    discrete = v.get('max_spectral_radius') is not None
+    measure = ('max |eig(A_d+B_d K)|', v.get('max_spectral_radius')) if discrete else \
+        ('max Re eig(A+BK)', v.get('max_real_eig'))
+    if measure[1] is not None:
         stable = 'robustly stable' if v['robustly_stable'] else 'NOT stable everywhere'
-        print(f'  verification  max |eig(A_d+B_d K)| = {v["max_spectral_radius"]:.6g} on the '
+        print(f'  verification  {measure[0]} = {measure[1]:.6g} on the '
               f'{v["verification_set"]}: {stable}')
         print(f'                E[tr P_Δ(K)] = {v["expected_cost"]:.6g} '
-              f'({v["expected_cost_method"]}; Stein equations)')
-    elif v.get('max_real_eig') is not None:
-        stable = 'robustly stable' if v['robustly_stable'] else 'NOT stable everywhere'
-        print(f'  verification  max Re eig(A+BK) = {v["max_real_eig"]:.6g} on the '
-              f'{v["verification_set"]}: {stable}')
-        print(f'                E[tr P_Δ(K)] = {v["expected_cost"]:.6g} '
-              f'({v["expected_cost_method"]})')
+              f'({v["expected_cost_method"]}{"; Stein equations" if discrete else ""})')
     if 'lmi_residual' in v:
         print(f'                LMI residual (largest eigenvalue) {v["lmi_residual"]:.3g}')
     print(f'  solve         {r.solve_time_s * 1e3:.1f} ms, {r.n_variables} variables')
