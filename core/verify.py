@@ -345,5 +345,8 @@ def sampled_certificate(model: UncertainModel, P: FloatArray, K: FloatArray, alp
         Acl = model.closed_loop(K, delta[i:i + step])
         rate = decay_rates(P, Acl, model.sample_time)
         holds += int(np.sum(rate >= alpha - tol))
-        stable += int(np.sum(stability_measure(Acl, model.discrete) < limit))
+        # A positive certified rate proves the plant stable; the others need eigenvalues.
+        proved = rate > 0
+        stable += int(proved.sum()) + int(np.sum(
+            stability_measure(Acl[~proved], model.discrete) < limit))
     return SampledCertificate(holds, stable, samples, seed, confidence, model.discrete)
