@@ -31,12 +31,14 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from .galerkin import GalerkinModel
 from .names import Objective
 from .scaling import Scaling
 from .sdp import BlockGroup, sym_basis
+from .subspace import SUBSPACE_MIN_SIZE
 
 __all__ = ['Layout', 'node_blocks', 'galerkin_block', 'dense_block', 'cost_block',
            'psd_block', 'inverse_block', 'objective_vector', 'galerkin_in',
@@ -182,9 +184,8 @@ def galerkin_block(V: Layout, gal: GalerkinModel, sc: Scaling, alpha: float, wit
     F[V.slices['w']] = sym_mul(Bz[None], EW)[0]
     if with_z:
         F[V.slices['z']] = EY
-    # The mean's block (basis term 0, the constant) bounds the program on its own.
     return BlockGroup(np.zeros((1, N1 * n, N1 * n)), F[None], 'galerkin',
-                      seed=np.eye(N1 * n)[:, :n])
+                      seed=galerkin_seed(gal, 1))
 
 
 def dense_block(V: Layout, gal: GalerkinModel, sc: Scaling, alpha: float) -> BlockGroup:
@@ -247,8 +248,24 @@ def discrete_galerkin_block(V: Layout, gal: GalerkinModel, sc: Scaling, rho2: fl
     EY, EW = _repeated_bases(N1, n, m)
     F = _discrete_blocks(V, Az[None], Bz[None], EY, EW, rho2, with_z)
     a = N1 * n
-    # The mean's rows (basis term 0) in both halves bound the program on their own.
-    seed = np.zeros((2 * a, 2 * n))
-    seed[:n, :n] = np.eye(n)
-    seed[a:a + n, n:] = np.eye(n)
-    return BlockGroup(np.zeros((1, 2 * a, 2 * a)), F, 'galerkin', seed=seed)
+    return BlockGroup(np.zeros((1, 2 * a, 2 * a)), F, 'galerkin', seed=galerkin_seed(gal, 2))
+
+
+def galerkin_seed(gal: GalerkinModel, halves: int) -> FloatArray:
+    """Return the directions where a coupled Galerkin block's active subspace starts.
+
+    The rows of the extreme Gauss nodes (:attr:`GalerkinModel.node_directions`) in
+    each of the block's ``halves`` when they are at most ``SUBSPACE_MIN_SIZE``
+    directions, else the mean's rows (basis term 0); either bounds the program on
+    its own. From the nodes, the F-16 held at T = 0.1 s (order 10, block 110) ends
+    in 1 round on 20 directions where the mean took 27. Larger node seeds took fewer
+    rounds but cost more than they saved, because a relaxation's cost grows steeply
+    with its cone: 32 directions (4 corners of a 2-parameter tensor basis, discrete)
+    0.9 s against 0.5 s from the mean, 64 directions 12.8 s against 3.0 s
+    (``docs/numerics.md`` §9).
+    """
+    n = gal.model.n
+    nodes = gal.node_directions
+    if nodes is None or halves * nodes.shape[1] * n > SUBSPACE_MIN_SIZE:
+        nodes = np.eye(gal.terms)[:, :1]
+    return sla.block_diag(*[np.kron(nodes, np.eye(n))] * halves)

@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from .model import DependenceTerm, UncertainModel
 from .pc import PolynomialChaos
+from .region import hull_vertices
 from .zoh import ZohTerm
 
 __all__ = ['GalerkinModel', 'galerkin']
@@ -34,6 +35,8 @@ COMMUTE_TOL = 1e-10
 #: Nodes of the Gauss rule of one non-polynomial term, beyond which fewer points
 #: per parameter are used.
 NONPOLYNOMIAL_NODES = 2_000_000
+#: Seed of the weights of the generic combination that diagonalises commuting matrices.
+_WEIGHT_SEED = 0x5EED
 #: Change between two Gauss rules below which held-plant Galerkin matrices count as converged.
 HELD_RTOL = 1e-13
 
@@ -90,13 +93,7 @@ class GalerkinModel:
     @cached_property
     def commutator(self) -> float:
         """Return the largest relative commutator ``|T_i T_j - T_j T_i| / (|T_i| |T_j|)``."""
-        worst = 0.0
-        for i in range(len(self.T)):
-            for j in range(i + 1, len(self.T)):
-                a, b = self.T[i], self.T[j]
-                scale = max(np.linalg.norm(a, 2) * np.linalg.norm(b, 2), 1e-300)
-                worst = max(worst, float(np.linalg.norm(a @ b - b @ a, 2) / scale))
-        return worst
+        return _commutator(self.T)
 
     @property
     def commuting(self) -> bool:
@@ -112,23 +109,32 @@ class GalerkinModel:
         """
         if not self.commuting:
             return None
-        r = len(self.T)
-        if r == 0:
+        if not self.T:
             return np.zeros((self.terms, 0))
-        # A generic combination has simple eigenvalues; its eigenvectors then
-        # diagonalise every T_k.
-        weights = 1.0 / (np.arange(r) + np.sqrt(2.0))
-        scales = [max(np.linalg.norm(T, 2), 1e-300) for T in self.T]
-        C = sum(w * T / s for w, T, s in zip(weights, self.T, scales, strict=True))
-        _, V = np.linalg.eigh(C)
-        mu = np.empty((self.terms, r))
-        for k, T in enumerate(self.T):
-            D = V.T @ T @ V
-            off = D - np.diag(np.diag(D))
-            if np.linalg.norm(off, 2) > 1e-8 * scales[k]:
-                return None
-            mu[:, k] = np.diag(D)
-        return mu
+        joint = _diagonalise(self.T)
+        return None if joint is None else joint[0]
+
+    @cached_property
+    def node_directions(self) -> FloatArray | None:
+        """Return the basis-space directions of the extreme Gauss nodes, ``(N + 1, s)``, or None.
+
+        The Galerkin matrices of the parameters themselves, ``E[Phi Phi^T Δ_i]``,
+        commute for one parameter and for tensor bases: their joint eigenvectors
+        are the Gauss nodes of the basis (the exact split of an affine model). The
+        columns returned are those at the vertices of the nodes' hull, the blocks
+        that the hull reduction keeps. A coupled (non-affine) LMI is nearly split
+        in these coordinates, so these directions are where it is active: they
+        seed its active subspace (:mod:`pc_robust_ros.core.subspace`). None when
+        the matrices do not commute (total-degree bases in several parameters).
+        """
+        points = self.pc.exact_points([1])[0]
+        J = tuple(self.pc.project(lambda x, i=i: x[:, i], [i], [points])
+                  for i in range(self.pc.d))
+        joint = _diagonalise(J) if _commutator(J) <= COMMUTE_TOL else None
+        if joint is None:
+            return None
+        mu, V = joint
+        return V[:, hull_vertices(mu)[0]]
 
     def block_nodes(self) -> FloatArray | None:
         """Return the blocks as points in Δ (the Gauss nodes), when the model is affine."""
@@ -140,6 +146,44 @@ class GalerkinModel:
         for k, t in enumerate(s.terms):
             nodes[:, t.exponents.index(1)] = mu[:, k]  # type: ignore[union-attr]
         return nodes
+
+
+def _commutator(Ts: tuple[FloatArray, ...]) -> float:
+    """Return the largest relative commutator of symmetric matrices (one batch per row)."""
+    if len(Ts) < 2:
+        return 0.0
+    S = np.stack(Ts)
+    norms = np.linalg.norm(S, 2, axis=(1, 2))
+    worst = 0.0
+    for i in range(len(Ts) - 1):
+        a, b = S[i], S[i + 1:]
+        C = np.linalg.norm(a @ b - b @ a, 2, axis=(1, 2))
+        scale = np.maximum(norms[i] * norms[i + 1:], 1e-300)
+        worst = max(worst, float((C / scale).max()))
+    return worst
+
+
+def _diagonalise(Ts: tuple[FloatArray, ...]) -> tuple[FloatArray, FloatArray] | None:
+    """Return the joint eigenvalues ``(N + 1, r)`` and eigenvectors of commuting matrices.
+
+    None when the eigenvectors of a generic combination do not diagonalise every one.
+    """
+    # A generic combination has simple eigenvalues; its eigenvectors then
+    # diagonalise every T_k. The weights are seeded random numbers: the earlier
+    # 1/(k + √2) had w_0 = w_1 + w_2, so three matrices with one spectrum (a tensor
+    # basis in three parameters of one density) gave repeated eigenvalues.
+    weights = np.random.default_rng(_WEIGHT_SEED).uniform(1.0, 2.0, len(Ts))
+    scales = [max(np.linalg.norm(T, 2), 1e-300) for T in Ts]
+    C = sum(w * T / s for w, T, s in zip(weights, Ts, scales, strict=True))
+    _, V = np.linalg.eigh(C)
+    mu = np.empty((Ts[0].shape[0], len(Ts)))
+    for k, T in enumerate(Ts):
+        D = V.T @ T @ V
+        off = D - np.diag(np.diag(D))
+        if np.linalg.norm(off, 2) > 1e-8 * scales[k]:
+            return None
+        mu[:, k] = np.diag(D)
+    return mu, V
 
 
 def _rule_for(t: DependenceTerm, pc: PolynomialChaos, names: tuple[str, ...]

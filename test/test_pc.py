@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from models import coupled_model, flat_model
 from truth import jacobi_matrix
 
 from pc_robust_ros.core.densities import Beta, Normal, Uniform
@@ -97,6 +98,43 @@ def test_commutation_decides_the_split(f16):
         return a[np.lexsort((r[:, 1], r[:, 0]))]
 
     np.testing.assert_allclose(rows(grid), rows(expected), atol=1e-12)
+
+
+def test_three_parameters_of_one_density_split_on_a_tensor_basis():
+    # Three affine terms with one spectrum: the generic combination that diagonalises
+    # them must have simple eigenvalues (weights with w0 = w1 + w2 gave none).
+    model = coupled_model(nonaffine=False, d=3)
+    gal = galerkin(model, generate_expansion(2, model.densities, 'tensor'))
+    g = gauss_rule(Uniform(-1, 1), 3)[0]
+    nodes = gal.block_nodes()
+    assert nodes.shape == (27, 3)
+    np.testing.assert_allclose(np.sort(nodes[:, 0]), np.repeat(g, 9), atol=1e-12)
+
+
+@pytest.mark.parametrize(('order', 'truncation', 'corners'),
+                         [(6, 'total', 2), (3, 'tensor', 8)])
+def test_node_directions_are_the_extreme_gauss_nodes(order, truncation, corners):
+    model = (coupled_model(nonaffine=True, d=3) if corners == 8
+             else flat_model([['-exp(0.3*d)']], [[1.0]], [[1.0]], [[1.0]]))
+    pc = generate_expansion(order, model.densities, truncation)
+    V = galerkin(model, pc).node_directions
+    assert V.shape == (pc.size, corners)
+    np.testing.assert_allclose(V.T @ V, np.eye(corners), atol=1e-12)
+    # Each is an eigenvector of every E[Phi Phi^T d_i] at the largest Gauss node, +-.
+    top = gauss_rule(Uniform(-1, 1), order + 1)[0].max()
+    nodes, w = pc.quadrature(order + 2)
+    phi = pc.evaluate(nodes)
+    for i in range(pc.d):
+        J = phi.T @ ((w * nodes[:, i])[:, None] * phi)
+        values = np.einsum('ak,ab,bk->k', V, J, V)
+        np.testing.assert_allclose(np.abs(values), top, atol=1e-12)
+        np.testing.assert_allclose(J @ V, V * values, atol=1e-12)
+
+
+def test_node_directions_need_commuting_parameter_matrices():
+    model = coupled_model(nonaffine=True, d=3)
+    assert galerkin(model, generate_expansion(2, model.densities, 'total')).node_directions \
+        is None
 
 
 def test_affine_detection(f16):
