@@ -3,17 +3,22 @@
 For each order, in one warm process:
 
 - ``design_wall_s``: ``pc_dlqr`` without verification and worst-case reference (the
-  Galerkin projection by growing Gauss rules, the coupled LMI, the certificate check);
+  Galerkin projection by growing Gauss rules, the coupled LMI, the sampled certificate
+  of 20000 held plants): the median of ``REPEATS`` calls, with their minimum and maximum;
 - ``wall_s``: the whole ``pc_dlqr`` call (verification on the 2001-point grid, the
   sampled certificate, the worst-case grid reference, cached after the first order);
 - ``solve_s``: time in the solvers; the solver and its detail.
 
-Target: design_wall_s <= 0.5 s at order 10.
+Target: design_wall_s (the median) <= 0.5 s at order 10.
 """
 
 import json
 import resource
+import statistics
 import time
+
+#: Calls per order whose median is reported (one call varies by up to 1.7x on this VM).
+REPEATS = 5
 
 
 def emit(**kw):
@@ -27,9 +32,12 @@ def main():
     model = load_model()
     pc_dlqr(model, 0.1, order=1, worst_case_reference=False, verify=False)  # warm up
     for order in range(1, 11):
-        t0 = time.perf_counter()
-        r = pc_dlqr(model, 0.1, order=order, worst_case_reference=False, verify=False)
-        design = time.perf_counter() - t0
+        times = []
+        for _ in range(REPEATS):
+            t0 = time.perf_counter()
+            r = pc_dlqr(model, 0.1, order=order, worst_case_reference=False, verify=False)
+            times.append(time.perf_counter() - t0)
+        design = statistics.median(times)
         t0 = time.perf_counter()
         full = pc_dlqr(model, 0.1, order=order)
         wall = time.perf_counter() - t0
@@ -38,6 +46,7 @@ def main():
              solver_log=log[-1] if log else '', trace_y=r.trace_y, rho=r.rho,
              max_spectral_radius=full.verification.get('max_spectral_radius'),
              solve_s=round(r.solve_time_s, 4), design_wall_s=round(design, 4),
+             design_wall_min_s=round(min(times), 4), design_wall_max_s=round(max(times), 4),
              wall_s=round(wall, 4),
              peak_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1))
     emit(bench='discrete_f16_T0.1', target='design_wall_s <= 0.5 s at order 10',
