@@ -23,8 +23,9 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
+from numpy.typing import NDArray
 
-from .blocks import Layout
+from .blocks import Layout, galerkin_seed
 from .model import UncertainModel, check_shape
 from .names import Formulation, Method, Status, Truncation, choice
 from .problem import blocks_info, pose
@@ -44,6 +45,8 @@ from .theorems import BISECTION_RTOL
 from .verify import stability_measure, verify_gain
 
 __all__ = ['analyze']
+
+FloatArray = NDArray[np.float64]
 
 
 def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5,
@@ -113,6 +116,11 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
     E = sym_basis(n)
     Eb = np.stack([np.kron(np.eye(big // n), e) for e in E])
 
+    def seed(halves: int) -> FloatArray | None:
+        # A coupled block is solved on an active subspace (the congruence I ⊗ L keeps
+        # the basis directions where it starts).
+        return galerkin_seed(problem.gal, halves) if coupled else None  # type: ignore[arg-type]
+
     def build(alpha: float) -> SDP:
         """Return the program at decay rate alpha (ρ = alpha in discrete time)."""
         J = Acl_z.shape[0]
@@ -125,19 +133,13 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
             F[:, V.slices['p'], big:, :big] = -PA
             F[:, V.slices['p'], :big, big:] = -PA.transpose(0, 1, 3, 2)
             F[:, V.slices['t']] = -np.eye(2 * big)
-            seed = None
-            if coupled:
-                seed = np.zeros((2 * big, 2 * n))
-                seed[:n, :n] = seed[big:big + n, n:] = np.eye(n)
-            g1 = BlockGroup(np.zeros((J, 2 * big, 2 * big)), F, 'nodes', seed=seed)
+            g1 = BlockGroup(np.zeros((J, 2 * big, 2 * big)), F, 'nodes', seed=seed(2))
         else:
             F = np.zeros((J, V.n, big, big))
             AtE = np.einsum('jki,vkl->jvil', Acl_z, Eb)  # A^T E
             F[:, V.slices['p']] = AtE + AtE.transpose(0, 1, 3, 2) + alpha * Eb
             F[:, V.slices['t']] = -np.eye(big)
-            # A coupled block is solved on an active subspace from the mean's rows.
-            g1 = BlockGroup(np.zeros((J, big, big)), F, 'nodes',
-                            seed=np.eye(big)[:, :n] if coupled else None)
+            g1 = BlockGroup(np.zeros((J, big, big)), F, 'nodes', seed=seed(1))
         g2 = BlockGroup(np.zeros((1, n, n)), V.coef('p', -E)[None], 'P >= 0')
         Eq = np.zeros((1, V.n))
         Eq[0, V.slices['p']] = np.einsum('vaa->v', E)
