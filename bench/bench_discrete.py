@@ -9,6 +9,9 @@ For each order, in one warm process:
   sampled certificate, the worst-case grid reference, cached after the first order);
 - ``solve_s``: time in the solvers; the solver and its detail.
 
+Then discrete Theorem 1 (``ems_decay_factor``, the bisection on ρ) of the order-10
+design's gain at T = 0.1 s and of the order-5 design's at T = 0.4 s (the demo's).
+
 Target: design_wall_s (the median) <= 0.5 s at order 10.
 """
 
@@ -26,7 +29,7 @@ def emit(**kw):
 
 
 def main():
-    from pc_robust_ros.core import pc_dlqr
+    from pc_robust_ros.core import ems_decay_factor, pc_dlqr
     from pc_robust_ros.params import load_model
 
     model = load_model()
@@ -51,6 +54,17 @@ def main():
              peak_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1))
     emit(bench='discrete_f16_T0.1', target='design_wall_s <= 0.5 s at order 10',
          met=design <= 0.5, design_wall_s_order10=round(design, 4))
+    for T, order in ((0.1, 10), (0.4, 5)):
+        K = pc_dlqr(model, T, order=order, worst_case_reference=False, verify=False).K
+        times = []
+        for _ in range(REPEATS):
+            t0 = time.perf_counter()
+            a = ems_decay_factor(model, K, T, order=order)
+            times.append(time.perf_counter() - t0)
+        log = a.verification.get('solver_log', [])
+        emit(bench='discrete_f16_theorem1', sample_time=T, order=order, status=str(a.status),
+             rho=a.rho, solve_s=round(a.solve_time_s, 4),
+             wall_s=round(statistics.median(times), 4), solver_log=log[-1] if log else '')
 
 
 if __name__ == '__main__':
