@@ -16,8 +16,8 @@ VERSION = re.search(
 
 # Executables that `ros2 run pc_robust_ros <exe>` must find in lib/<package>/.
 EXECUTABLES = {
-    'synthesis_node': 'pc_robust_ros.nodes.synthesis:main',
-    'f16_sim_node': 'pc_robust_ros.nodes.simulator:main',
+    'synthesis_node': 'pc_robust_ros.nodes.executables:synthesis_node',
+    'f16_sim_node': 'pc_robust_ros.nodes.executables:f16_sim_node',
     'pc-robust': 'pc_robust_ros.cli:main',
 }
 # The ROS and file layers, lowest first (see test/test_architecture.py).

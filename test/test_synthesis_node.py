@@ -2,6 +2,7 @@
 
 import json
 import signal
+import subprocess
 import threading
 import time
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
-from rosutil import get_parameters, running, set_parameters, spin_until, trigger, wait_until
+from rosutil import BIN, get_parameters, running, set_parameters, spin_until, trigger, wait_until
 from std_msgs.msg import Float64MultiArray, String
 
 from pc_robust_ros.core import synthesize
@@ -162,6 +163,33 @@ def test_cross_process(ros, f16_yaml, f16, tmp_path):
         assert res.success and 'tr Y = 728.75' in res.message, res.message
         assert res.message.endswith('(cvxpy:CLARABEL)'), res.message
 
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+    client.destroy_node()
+
+
+@pytest.mark.parametrize('executable', ['synthesis_node', 'f16_sim_node'])
+def test_a_ctrl_c_while_the_node_still_imports_ends_it_quietly(executable, tmp_path):
+    # 0.3 s after start the node is still importing numpy, scipy and rclpy.
+    out = tmp_path / 'out.log'
+    with out.open('w') as f:
+        proc = subprocess.Popen([str(BIN / executable)], stdout=f, stderr=subprocess.STDOUT)
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+    assert 'Traceback' not in out.read_text(), out.read_text()
+
+
+def test_sigusr1_prints_the_stacks_and_the_node_goes_on(ros, f16_yaml, tmp_path):
+    client = rclpy.create_node('stacks_client')
+    with running('synthesis_node', '--ros-args', '--params-file', str(f16_yaml),
+                 log_dir=tmp_path) as proc:
+        assert get_parameters(client, '/pc_synthesis', ['order'], timeout=30) == [5]
+        proc.send_signal(signal.SIGUSR1)
+        log = tmp_path / 'synthesis_node.log'
+        assert wait_until(lambda: 'Current thread' in log.read_text(), 10), log.read_text()
+        assert 'parameters.py' in log.read_text()  # the main thread, spinning in run_node
+        assert get_parameters(client, '/pc_synthesis', ['order']) == [5]
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0
     client.destroy_node()

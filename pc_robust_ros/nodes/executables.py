@@ -1,0 +1,32 @@
+"""The node executables: a Ctrl-C that comes while a node still imports ends it quietly.
+
+A node's modules (numpy, scipy, rclpy, the message packages) take 0.5-3 s to import
+on a loaded machine. A SIGINT in that time used to end the node with a
+KeyboardInterrupt traceback from deep inside an import (and exit status -2). The
+console scripts therefore import the node's module inside the guard; once the node
+runs, :func:`~pc_robust_ros.nodes.parameters.run_node` handles the signal. Either
+way a stop that the user asked for exits 0.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+__all__ = ['synthesis_node', 'f16_sim_node']
+
+
+def _run(module: str) -> int:
+    try:
+        return int(importlib.import_module(module).main())
+    except KeyboardInterrupt:
+        return 0
+
+
+def synthesis_node() -> int:
+    """Run :mod:`pc_robust_ros.nodes.synthesis`."""
+    return _run('pc_robust_ros.nodes.synthesis')
+
+
+def f16_sim_node() -> int:
+    """Run :mod:`pc_robust_ros.nodes.simulator`."""
+    return _run('pc_robust_ros.nodes.simulator')
