@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
+import warnings
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -41,12 +43,31 @@ def wait_until(predicate, timeout=20.0):
     return predicate()
 
 
-def call(node, client, request, timeout=60.0, executor=None):
-    """Call a service and wait for the answer (None on timeout)."""
+#: Seconds without an answer after which an idempotent request is sent again.
+RESEND_S = 3.0
+
+
+def call(node, client, request, timeout=60.0, executor=None, resend=False):
+    """Call a service and wait for the answer (None on timeout).
+
+    With ``resend`` (idempotent services only: the parameter services) the request is
+    sent again every ``RESEND_S`` seconds without an answer. The first call to a
+    service just discovered can go unanswered: ``wait_for_service`` returns before the
+    server's reply writer has matched the client, and Fast DDS drops the reply
+    ("failed to send response (timeout)"). Measured: 3 of 90 first calls with 30 s
+    timeouts under load, and 2 of 8 runs of test_configuration.py, with Fast DDS's
+    shared-memory transport and with UDPv4 alone.
+    """
     assert client.wait_for_service(timeout_sec=timeout), f'{client.srv_name} not available'
-    fut = client.call_async(request)
-    spin_until(node, fut.done, timeout, executor)
-    return fut.result() if fut.done() else None
+    end = time.monotonic() + timeout
+    futures = [client.call_async(request)]
+    while time.monotonic() < end:
+        wait = min(RESEND_S if resend else timeout, end - time.monotonic())
+        if spin_until(node, lambda: any(f.done() for f in futures), wait, executor):
+            return next(f for f in futures if f.done()).result()
+        if resend:
+            futures.append(client.call_async(request))
+    return None
 
 
 def trigger(node, service, timeout=60.0, executor=None):
@@ -61,7 +82,7 @@ def set_parameters(node, target, values: dict, atomic=False, timeout=10.0):
     cli = node.create_client(kind, f'{target}/{suffix}')
     req = kind.Request()
     req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
-    res = call(node, cli, req, timeout)
+    res = call(node, cli, req, timeout, resend=True)
     return [res.result] if atomic else list(res.results)
 
 
@@ -69,7 +90,7 @@ def get_parameters(node, target, names, timeout=10.0):
     """Return the values of parameters of ``target``."""
     cli = node.create_client(GetParameters, f'{target}/get_parameters')
     req = GetParameters.Request(names=list(names))
-    res = call(node, cli, req, timeout)
+    res = call(node, cli, req, timeout, resend=True)
     return [parameter_value_to_python(v) for v in res.values]
 
 
@@ -87,12 +108,34 @@ def running(executable, *args, log_dir: Path, env=None):
     finally:
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            hung = stop(proc, log_dir / f'{executable}.log')
+            if hung:
+                warnings.warn(hung, stacklevel=1)
         out.close()
+
+
+def stop(proc, log: Path | None, timeout=20.0) -> str | None:
+    """Wait for a process sent SIGINT; kill it after ``timeout`` s and say what it was doing.
+
+    Returns None when it stopped, else a message with the stacks that SIGUSR1 made
+    it print (``run_node`` registers faulthandler) into ``log``.
+    """
+    try:
+        proc.wait(timeout=timeout)
+        return None
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGUSR1)
+        time.sleep(2.0)
+        native = ''
+        if shutil.which('gdb'):  # the middleware's threads, which faulthandler cannot see
+            r = subprocess.run(['gdb', '-p', str(proc.pid), '-batch', '-ex',
+                                'thread apply all bt 25'], capture_output=True, text=True,
+                               timeout=120, check=False)
+            native = '\nnative stacks:\n' + r.stdout[-30000:]
+        proc.kill()
+        proc.wait()
+    tail = log.read_text(errors='replace')[-8000:] if log is not None and log.exists() else ''
+    return f'{Path(proc.args[0]).name} did not stop within {timeout} s of SIGINT:\n{tail}{native}'
 
 
 def list_parameters(node, target, timeout=10.0):
@@ -100,7 +143,7 @@ def list_parameters(node, target, timeout=10.0):
     from rcl_interfaces.srv import ListParameters
 
     cli = node.create_client(ListParameters, f'{target}/list_parameters')
-    res = call(node, cli, ListParameters.Request(), timeout)
+    res = call(node, cli, ListParameters.Request(), timeout, resend=True)
     return sorted(res.result.names)
 
 

@@ -23,6 +23,7 @@ from rosutil import (
     running,
     set_parameters,
     spin_until,
+    stop,
     trigger,
     wait_until,
 )
@@ -352,11 +353,12 @@ def test_synthesis_launch_gives_each_node_its_method_with_your_own_model(
     assert [n for n, _ in commands] == ['pc_synthesis', 'mc_synthesis', 'wc_synthesis']
     assert {Path(c[0]).name for _, c in commands} == {'synthesis_node'}
     client = rclpy.create_node('launch_client')
-    procs = []
+    procs, logs = [], []
     try:
-        for _name, cmd in commands:
-            procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
-                                          stderr=subprocess.DEVNULL))
+        for name, cmd in commands:
+            logs.append(tmp_path / f'{name}.log')
+            with logs[-1].open('w') as out:
+                procs.append(subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT))
         for name, method in (('pc_synthesis', 'pc'), ('mc_synthesis', 'mc'),
                              ('wc_synthesis', 'worst_case')):
             assert get_parameters(client, f'/robot2/{name}', ['method', 'model.states'],
@@ -368,9 +370,9 @@ def test_synthesis_launch_gives_each_node_its_method_with_your_own_model(
     finally:
         for p in procs:
             p.send_signal(signal.SIGINT)
-        for p in procs:
-            p.wait(timeout=20)
+        hung = [h for p, log in zip(procs, logs, strict=True) if (h := stop(p, log))]
         client.destroy_node()
+    assert not hung, '\n'.join(hung)
 
 
 def test_demo_launch_arguments_reach_the_nodes(ros, f16_yaml, tmp_path):
