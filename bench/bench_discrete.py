@@ -6,7 +6,8 @@ For each order, in one warm process:
   Galerkin projection by growing Gauss rules, the coupled LMI, the sampled certificate
   of 20000 held plants): the median of ``REPEATS`` calls, with their minimum and maximum;
 - ``wall_s``: the whole ``pc_dlqr`` call (verification on the 2001-point grid, the
-  sampled certificate, the worst-case grid reference, cached after the first order);
+  sampled certificate, the worst-case grid reference, cached after the first call):
+  the median of ``REPEATS`` calls;
 - ``solve_s``: time in the solvers; the solver and its detail.
 
 Then discrete Theorem 1 (``ems_decay_factor``, the bisection on ρ) of the order-10
@@ -41,9 +42,12 @@ def main():
             r = pc_dlqr(model, 0.1, order=order, worst_case_reference=False, verify=False)
             times.append(time.perf_counter() - t0)
         design = statistics.median(times)
-        t0 = time.perf_counter()
-        full = pc_dlqr(model, 0.1, order=order)
-        wall = time.perf_counter() - t0
+        walls = []
+        for _ in range(REPEATS):
+            t0 = time.perf_counter()
+            full = pc_dlqr(model, 0.1, order=order)
+            walls.append(time.perf_counter() - t0)
+        wall = statistics.median(walls)
         log = r.verification.get('solver_log', [])
         emit(bench='discrete_f16_T0.1', order=order, status=str(r.status), solver=r.solver,
              solver_log=log[-1] if log else '', trace_y=r.trace_y, rho=r.rho,
@@ -53,7 +57,8 @@ def main():
              wall_s=round(wall, 4),
              peak_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1))
     emit(bench='discrete_f16_T0.1', target='design_wall_s <= 0.5 s at order 10',
-         met=design <= 0.5, design_wall_s_order10=round(design, 4))
+         met=design <= 0.5, design_wall_s_order10=round(design, 4),
+         wall_s_order10=round(wall, 4), met_with_verification=wall <= 0.5)
     for T, order in ((0.1, 10), (0.4, 5)):
         K = pc_dlqr(model, T, order=order, worst_case_reference=False, verify=False).K
         times = []
