@@ -3,6 +3,7 @@
 import json
 import signal
 import subprocess
+import sys
 import threading
 import time
 
@@ -10,7 +11,16 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
-from rosutil import BIN, get_parameters, running, set_parameters, spin_until, trigger, wait_until
+from rosutil import (
+    BIN,
+    get_parameters,
+    running,
+    set_parameters,
+    spin_until,
+    stop,
+    trigger,
+    wait_until,
+)
 from std_msgs.msg import Float64MultiArray, String
 
 from pc_robust_ros.core import synthesize
@@ -176,8 +186,56 @@ def test_a_ctrl_c_while_the_node_still_imports_ends_it_quietly(executable, tmp_p
         proc = subprocess.Popen([str(BIN / executable)], stdout=f, stderr=subprocess.STDOUT)
         time.sleep(0.3)
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=20) == 0
-    assert 'Traceback' not in out.read_text(), out.read_text()
+        hung = stop(proc, out)
+    assert hung is None, hung
+    assert proc.returncode == 0 and 'Traceback' not in out.read_text(), out.read_text()
+
+
+# A signal that lands while the node is being built: rclpy's handler shuts the context
+# down, and creating the next entity fails ("the given context is not valid"), or
+# rclpy's shutdown and ours race ("rcl_shutdown already called"). Under load, 2 of 40
+# SIGINTs 0.2-2 s after start ended so (exit 2 with an error line, exit 1 with a
+# traceback). Both are a stop, exit 0.
+_STOPPED_WHILE_BUILDING = """
+import sys
+import rclpy
+from rclpy._rclpy_pybind11 import RCLError
+from pc_robust_ros.nodes.parameters import run_node
+
+def make_node():
+    rclpy.shutdown()  # what rclpy's signal handler does
+    raise RCLError('error creating node: the given context is not valid')
+
+sys.exit(run_node(make_node, 'probe', 1, args=[]))
+"""
+_SHUTDOWN_RACE = """
+import sys
+import rclpy
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.node import Node
+from pc_robust_ros.nodes.parameters import run_node
+
+class Probe(Node):
+    def __init__(self):
+        super().__init__('probe')
+        self.create_timer(0.1, rclpy.shutdown)  # a signal, once the node spins
+    def close(self):
+        pass
+
+def racing():
+    raise RCLError('failed to shutdown: rcl_shutdown already called on the given context')
+
+rclpy.try_shutdown = racing
+sys.exit(run_node(Probe, 'probe', 2, args=[]))
+"""
+
+
+@pytest.mark.parametrize('script', [_STOPPED_WHILE_BUILDING, _SHUTDOWN_RACE],
+                         ids=['while_building', 'shutdown_race'])
+def test_a_signal_during_start_up_or_teardown_is_a_stop(script):
+    r = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
+                       timeout=60, cwd='/')
+    assert (r.returncode, r.stdout, r.stderr) == (0, '', '')
 
 
 def test_sigusr1_prints_the_stacks_and_the_node_goes_on(ros, f16_yaml, tmp_path):

@@ -10,12 +10,16 @@ way a stop that the user asked for exits 0.
 
 from __future__ import annotations
 
+import faulthandler
 import importlib
+import signal
 
 __all__ = ['synthesis_node', 'f16_sim_node']
 
 
 def _run(module: str) -> int:
+    # SIGUSR1 prints every thread's stack from the first import on (see run_node).
+    faulthandler.register(signal.SIGUSR1, all_threads=True, chain=False)
     try:
         return int(importlib.import_module(module).main())
     except KeyboardInterrupt:

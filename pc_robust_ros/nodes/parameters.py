@@ -234,7 +234,14 @@ def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
     try:
         try:
             node = make_node()
-        except (ConfigError, ValueError, TypeError, ParameterException, RCLError) as exc:
+        except Exception as exc:
+            if not rclpy.ok():
+                # A SIGINT or SIGTERM during start-up: rclpy's handler shut the context
+                # down under the node being built. A stop, not an error.
+                return 0
+            if not isinstance(exc, (ConfigError, ValueError, TypeError, ParameterException,
+                                    RCLError)):
+                raise
             # Every start-up parameter error: one line, exit 2, no traceback.
             print(f'{prog}: error: {str(exc).splitlines()[0]}', file=sys.stderr)
             return 2
@@ -249,8 +256,17 @@ def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
             executor.shutdown(timeout_sec=10.0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        if rclpy.ok():
+            raise
+        # The executor was being set up when a signal shut the context down.
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            rclpy.try_shutdown()
+        except RCLError:
+            # rclpy's signal handler shut the context down at the same moment.
+            if rclpy.ok():
+                raise
     return 0
