@@ -230,6 +230,36 @@ sys.exit(run_node(Probe, 'probe', 2, args=[]))
 """
 
 
+_HUNG_TEARDOWN = """
+import sys
+import time
+import rclpy
+from rclpy.node import Node
+from pc_robust_ros.nodes import parameters
+
+class Probe(Node):
+    def __init__(self):
+        super().__init__('probe')
+        self.create_timer(0.1, rclpy.shutdown)
+    def close(self):
+        print('closed', flush=True)
+    def destroy_node(self):
+        time.sleep(600)  # the middleware's teardown, hung
+
+parameters.TEARDOWN_S = 1.0
+sys.exit(parameters.run_node(Probe, 'probe', 2, args=[]))
+"""
+
+
+def test_a_hung_teardown_ends_with_the_stacks_after_our_own_close():
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, '-c', _HUNG_TEARDOWN], capture_output=True,
+                       text=True, timeout=60, cwd='/')
+    assert time.monotonic() - t0 < 30
+    assert r.returncode == 1 and r.stdout == 'closed\n'
+    assert 'Timeout (0:00:01)!' in r.stderr and 'in destroy_node' in r.stderr, r.stderr
+
+
 @pytest.mark.parametrize('script', [_STOPPED_WHILE_BUILDING, _SHUTDOWN_RACE],
                          ids=['while_building', 'shutdown_race'])
 def test_a_signal_during_start_up_or_teardown_is_a_stop(script):

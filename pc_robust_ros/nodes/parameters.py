@@ -214,6 +214,10 @@ class NodeParameters:
                     self._on_model_change(self.model)
 
 
+#: Seconds the teardown after a node's own close() may take before the process exits 1.
+TEARDOWN_S = 15.0
+
+
 def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
              args: list[str] | None = None) -> int:
     """Spin a node until SIGINT or SIGTERM; the ``main()`` of every executable.
@@ -221,7 +225,8 @@ def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
     ``make_node`` builds the node (a node with a ``close()`` method that stops its
     work). Bad start-up parameters end with one line on stderr and exit code 2; a
     clean stop exits 0. SIGUSR1 prints every thread's stack to stderr and the node
-    goes on (for a node that does not stop).
+    goes on (for a node that does not stop). Once the node's own work is closed, a
+    teardown that takes longer than ``TEARDOWN_S`` prints the stacks and exits 1.
     """
     import rclpy
     from rclpy._rclpy_pybind11 import RCLError
@@ -253,6 +258,10 @@ def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
             # Stop the node's own work first, let running callbacks return, then tear
             # down: no half-published state, no callback on a destroyed entity.
             node.close()
+            # Everything of ours is closed now (logs finished). The middleware's teardown
+            # has been seen to hang under load, inside rclpy's destroy_node; past
+            # TEARDOWN_S the process prints its stacks and exits 1 instead.
+            faulthandler.dump_traceback_later(TEARDOWN_S, exit=True)
             executor.shutdown(timeout_sec=10.0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
