@@ -332,7 +332,8 @@ def test_busy_and_responsive_during_a_solve(ros, f16_yaml, tmp_path):
     # Every one of 400 samples imposed, in cvxopt: a solve of a second or more (Clarabel
     # imposes them on an active subset of the blocks and takes 20 ms).
     with running('synthesis_node', '--ros-args', '--params-file', str(f16_yaml),
-                 '-r', '__node:=mc_synthesis', '-p', 'mc_synthesis:samples:=400',
+                 '-r', '__node:=mc_synthesis', '-p', 'mc_synthesis:method:=mc',
+                 '-p', 'mc_synthesis:samples:=400',
                  '-p', 'mc_synthesis:reduce:=false', '-p', 'mc_synthesis:solver:=cvxopt',
                  log_dir=tmp_path):
         from std_srvs.srv import Trigger
