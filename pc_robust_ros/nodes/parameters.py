@@ -250,8 +250,15 @@ def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
             # Every start-up parameter error: one line, exit 2, no traceback.
             print(f'{prog}: error: {str(exc).splitlines()[0]}', file=sys.stderr)
             return 2
-        executor = MultiThreadedExecutor(num_threads=num_threads)
-        executor.add_node(node)
+        try:
+            executor = MultiThreadedExecutor(num_threads=num_threads)
+            executor.add_node(node)
+        except RCLError:
+            if rclpy.ok():
+                raise
+            # The executor was being set up when a signal shut the context down.
+            node.close()
+            return 0
         try:
             executor.spin()
         finally:
@@ -265,10 +272,6 @@ def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
             executor.shutdown(timeout_sec=10.0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RCLError:
-        if rclpy.ok():
-            raise
-        # The executor was being set up when a signal shut the context down.
     finally:
         if node is not None:
             node.destroy_node()
