@@ -6,6 +6,7 @@ import subprocess
 import sys
 import threading
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -48,17 +49,28 @@ def _overrides(f16_yaml, node='pc_synthesis', **settings):
     return [Parameter(k, value=v) for k, v in params.items()]
 
 
-def test_in_process_gain_equals_core(ros, f16_yaml, f16):
+@contextmanager
+def in_process(f16_yaml, client_name, **settings):
+    """Yield a client node spun with an in-process pc_synthesis node of these settings."""
     from pc_robust_ros.nodes.synthesis import SynthesisNode
 
-    node = SynthesisNode(parameter_overrides=_overrides(f16_yaml, order=3))
-    client = rclpy.create_node('in_process_client')
+    node = SynthesisNode(parameter_overrides=_overrides(f16_yaml, **settings))
+    client = rclpy.create_node(client_name)
     ex = rclpy.executors.MultiThreadedExecutor(num_threads=4)
     ex.add_node(node)
     ex.add_node(client)
-    spinner = threading.Thread(target=ex.spin, daemon=True)
-    spinner.start()
+    threading.Thread(target=ex.spin, daemon=True).start()
     try:
+        yield client
+    finally:
+        ex.shutdown()
+        node.close()
+        node.destroy_node()
+        client.destroy_node()
+
+
+def test_in_process_gain_equals_core(ros, f16_yaml, f16):
+    with in_process(f16_yaml, 'in_process_client', order=3) as client:
         gain = Latest(client, Float64MultiArray, '/pc_synthesis/gain')
         report = Latest(client, String, '/pc_synthesis/report')
         res = trigger_threaded(client, '/pc_synthesis/synthesize')
@@ -75,30 +87,16 @@ def test_in_process_gain_equals_core(ros, f16_yaml, f16):
         assert rep['status'] == 'optimal' and rep['order'] == 3
         assert rep['model_hash'] == f16.hash and rep['parameters']['order'] == 3
         assert rep['parameters']['model.A'][2] == '-7.2748*(1 + 0.4*d)'
-    finally:
-        ex.shutdown()
-        node.close()
-        node.destroy_node()
-        client.destroy_node()
 
 
 def test_sample_time_through_the_service_and_the_report(ros, f16_yaml, f16):
     """A discrete-time design (T = 0.4 s) over ROS: gain, report and diagnostics say so."""
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from pc_robust_ros.nodes.synthesis import SynthesisNode
-
-    node = SynthesisNode(parameter_overrides=_overrides(
-        f16_yaml, order=3, sample_time=0.4, worst_case_reference=False))
-    client = rclpy.create_node('sample_time_client')
-    ex = rclpy.executors.MultiThreadedExecutor(num_threads=4)
-    ex.add_node(node)
-    ex.add_node(client)
-    spinner = threading.Thread(target=ex.spin, daemon=True)
-    spinner.start()
-    diags = []
-    client.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
-    try:
+    with in_process(f16_yaml, 'sample_time_client', order=3, sample_time=0.4,
+                    worst_case_reference=False) as client:
+        diags = []
+        client.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
         gain = Latest(client, Float64MultiArray, '/pc_synthesis/gain')
         report = Latest(client, String, '/pc_synthesis/report')
         res = trigger_threaded(client, '/pc_synthesis/synthesize')
@@ -114,11 +112,6 @@ def test_sample_time_through_the_service_and_the_report(ros, f16_yaml, f16):
         assert wait_until(lambda: any(
             kv.key == 'sample_time' and kv.value == '0.4'
             for a in diags for st in a.status for kv in st.values), 10)
-    finally:
-        ex.shutdown()
-        node.close()
-        node.destroy_node()
-        client.destroy_node()
 
 
 def trigger_threaded(node, service, timeout=60.0):
