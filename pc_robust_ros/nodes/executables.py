@@ -5,7 +5,9 @@ on a loaded machine. A SIGINT in that time used to end the node with a
 KeyboardInterrupt traceback from deep inside an import (and exit status -2). The
 console scripts therefore import the node's module inside the guard; once the node
 runs, :func:`~pc_robust_ros.nodes.parameters.run_node` handles the signal. Either
-way a stop that the user asked for exits 0.
+way a stop that the user asked for exits 0. SIGUSR1 prints every thread's stack to
+stderr, from the first import on, and the node goes on (for a node that does not
+stop or answer). The scripts in ``lib/pc_robust_ros`` come here too.
 """
 
 from __future__ import annotations
@@ -18,7 +20,6 @@ __all__ = ['synthesis_node', 'f16_sim_node']
 
 
 def _run(module: str) -> int:
-    # SIGUSR1 prints every thread's stack from the first import on (see run_node).
     faulthandler.register(signal.SIGUSR1, all_threads=True, chain=False)
     try:
         return int(importlib.import_module(module).main())

@@ -16,7 +16,6 @@ the field and the rule), applies it after, and in the pre-set callback
 from __future__ import annotations
 
 import faulthandler
-import signal
 import sys
 import threading
 from collections.abc import Callable, Iterable, Mapping
@@ -224,16 +223,14 @@ def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
 
     ``make_node`` builds the node (a node with a ``close()`` method that stops its
     work). Bad start-up parameters end with one line on stderr and exit code 2; a
-    clean stop exits 0. SIGUSR1 prints every thread's stack to stderr and the node
-    goes on (for a node that does not stop). Once the node's own work is closed, a
-    teardown that takes longer than ``TEARDOWN_S`` prints the stacks and exits 1.
+    clean stop exits 0. Once the node's own work is closed, a teardown that takes
+    longer than ``TEARDOWN_S`` prints the stacks and exits 1.
     """
     import rclpy
     from rclpy._rclpy_pybind11 import RCLError
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 
-    faulthandler.register(signal.SIGUSR1, all_threads=True, chain=False)
     rclpy.init(args=args)
     node = None
     try:
