@@ -6,6 +6,10 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip --disable-pip-version-check --quiet
+# The versions the suite passed with (`make lock` refreshes them); `CONSTRAINTS=` installs
+# the newest releases instead, as `make test-latest` does in a venv of its own.
+CONSTRAINTS ?= constraints.txt
+PIN    := $(if $(CONSTRAINTS),-c $(CONSTRAINTS))
 
 # What `pip install .` depends on: a change to any of these reinstalls the package.
 SOURCES := setup.py package.xml $(wildcard resource/* scripts/* config/*.yaml launch/*.py \
@@ -16,17 +20,18 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export MPLBACKEND := Agg
 
-.PHONY: install test demo bench lint clean
+.PHONY: install test test-latest lock demo bench lint clean
 
 install: $(VENV)/.installed
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
-	$(PIP) install --upgrade pip setuptools wheel
+	$(PIP) install $(PIN) --upgrade pip setuptools wheel
 
-# Third-party dependencies (ROS 2 Jazzy wheels included): only when setup.py changes.
-$(VENV)/.deps: setup.py | $(PY)
-	$(PIP) install ".[ros,test,dask]"
+# Third-party dependencies (ROS 2 Jazzy wheels included): only when setup.py or the
+# constraints change.
+$(VENV)/.deps: setup.py $(CONSTRAINTS) | $(PY)
+	$(PIP) install $(PIN) ".[ros,test,dask]"
 	touch $@
 
 # The package itself, as a real (non-editable) install so that data_files land.
@@ -39,6 +44,18 @@ test: install
 	@rc=0; $(VENV)/bin/pytest -q test || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; rc=0; fi; exit $$rc
 
+# The suite against the newest releases of every dependency, in .venv-latest.
+test-latest:
+	$(MAKE) test VENV=.venv-latest CONSTRAINTS=
+
+# Refresh constraints.txt: a new venv with the newest releases, the whole suite, and only
+# when it passes, the versions of that venv.
+lock:
+	rm -rf .venv-lock
+	$(MAKE) test VENV=.venv-lock CONSTRAINTS=
+	$(PYTHON) tools/lock.py .venv-lock/bin/python > constraints.txt
+	@echo "constraints.txt: the versions of .venv-lock, in which the suite passed"
+
 demo: install
 	$(VENV)/bin/pc-robust demo
 
@@ -49,4 +66,4 @@ lint: install
 	$(VENV)/bin/ruff check .
 
 clean:
-	rm -rf $(VENV) build *.egg-info runs out .pytest_cache .ruff_cache
+	rm -rf $(VENV) .venv-latest .venv-lock build *.egg-info runs out .pytest_cache .ruff_cache

@@ -21,6 +21,43 @@ os.environ.setdefault('AMENT_PREFIX_PATH', str(PREFIX))
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
 
+def _unlocked_versions() -> list[str]:
+    """Return 'name installed (locked version)' for every pin of constraints.txt not met."""
+    from importlib import metadata
+
+    out = []
+    lock = REPO / 'constraints.txt'
+    for line in lock.read_text().splitlines() if lock.is_file() else []:
+        name, sep, locked = line.partition('==')
+        if line.startswith('#') or not sep:
+            continue
+        try:
+            have = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            continue
+        if have != locked:
+            out.append(f'{name} {have} (locked {locked})')
+    return out
+
+
+def pytest_report_header(config):
+    """Say when the installed versions are not the ones constraints.txt records."""
+    off = _unlocked_versions()
+    if not off:
+        return 'dependencies: the versions of constraints.txt'
+    return f'dependencies not as locked in constraints.txt: {", ".join(off)}'
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    """After a failure with versions other than the lock, name them: they may be why."""
+    off = _unlocked_versions()
+    if exitstatus != 0 and off:
+        terminalreporter.write_line(
+            'note: this run used versions other than those of constraints.txt, with which '
+            f'the suite passed: {", ".join(off)}. `make test` installs the locked ones; '
+            '`make lock` refreshes the lock once the suite passes with the newest.')
+
+
 @pytest.fixture(scope='session')
 def f16_yaml() -> Path:
     """The repository's F-16 model file."""

@@ -80,9 +80,20 @@ def test_a_second_solver_agrees(rng):
         np.testing.assert_allclose(a.K, b.K, rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.filterwarnings('ignore:Solution may be inaccurate')
 def test_monte_carlo_lmi_against_an_independent_cvxpy_formulation(rng):
-    """The paper's mc:optimal, written directly with cvxpy (-Q^-1, -R^-1 blocks)."""
+    """The paper's mc:optimal, written directly with cvxpy (-Q^-1, -R^-1 blocks).
+
+    No solver status is trusted (test/certify.py): the multipliers of cvxpy's
+    Clarabel and CVXOPT each give a weak-duality upper bound on tr Y* (the tighter
+    counts), and the package's (Y, W), verified feasible in this independent form
+    by eigenvalues, a lower one. They must agree to 1e-7. (With cvxpy 1.9.4 and
+    Clarabel 0.11.1, Clarabel says optimal_inaccurate and its bound is 1.1e-7 above
+    the package's tr Y; CVXOPT's is 3.4e-8 above.)
+    """
     cp = pytest.importorskip('cvxpy')
+    from certify import dual_upper_bound, feasible_lower_bound
+
     from pc_robust_ros.core.problem import sample_parameters
 
     model = random_model(rng)
@@ -96,9 +107,21 @@ def test_monte_carlo_lmi_against_an_independent_cvxpy_formulation(rng):
                      [Y, -Qi, np.zeros((n, m))],
                      [W, np.zeros((m, n)), -Ri]]) << 0 for a, b in zip(A, B, strict=True)]
     prob = cp.Problem(cp.Maximize(cp.trace(Y)), cons)
-    prob.solve(solver='CLARABEL')
-    assert prob.status == 'optimal'
-    assert ours.trace_y == pytest.approx(prob.value, rel=1e-7)
+    bounds = {}
+    for solver in ('CLARABEL', 'CVXOPT'):
+        try:
+            prob.solve(solver=solver)
+        except cp.error.SolverError:
+            continue
+        if all(c.dual_value is not None for c in cons):
+            bounds[f'{solver} {prob.status}'] = dual_upper_bound(
+                A, B, model.Q, model.R, [c.dual_value for c in cons])
+    assert bounds, 'neither solver returned multipliers'
+    upper = min(bounds.values())
+    lower, shrink = feasible_lower_bound(A, B, model.Q, model.R, ours.Y, ours.W)
+    assert shrink >= 1 - 1e-8
+    assert lower <= ours.trace_y <= upper
+    assert upper - lower <= 1e-7 * abs(upper), (lower, bounds)
 
 
 def test_order_20_gain_is_robustly_stable(f16):
