@@ -67,7 +67,9 @@ def theorem3_dense(A: Callable[[np.ndarray], np.ndarray], B: np.ndarray, Q: np.n
     -------
     dict
         ``status``, ``trace_y``, ``K`` (u = K x), ``terms`` and ``solve_s`` (cvxpy's
-        whole solve, canonicalisation included).
+        whole solve, canonicalisation included); for ``test/certify.py``: ``Abar``,
+        ``Bbar``, ``form`` (the LMI as a numpy function of (Y, W)) and ``Z`` (its
+        multiplier, None without one).
     """
     n, m = B.shape
     N = len(total_degree(d, order))
@@ -88,7 +90,19 @@ def theorem3_dense(A: Callable[[np.ndarray], np.ndarray], B: np.ndarray, Q: np.n
     t0 = time.perf_counter()
     prob.solve(solver=solver, **options)
     elapsed = time.perf_counter() - t0
-    out = {'status': prob.status, 'terms': N, 'solve_s': elapsed}
+    con = prob.constraints[0]
+
+    def form(Yv: np.ndarray, Wv: np.ndarray) -> np.ndarray:
+        """The same LMI in numpy."""
+        Yb, Wb = np.kron(eye, Yv), np.kron(eye, Wv)
+        Mv = Abar @ Yb + Bbar @ Wb
+        return np.block([[Mv + Mv.T, Yb @ np.kron(eye, Qh.T), Wb.T @ np.kron(eye, Rh.T)],
+                         [np.kron(eye, Qh) @ Yb, -np.eye(a), np.zeros((a, c))],
+                         [np.kron(eye, Rh) @ Wb, np.zeros((c, a)), -np.eye(c)]])
+
+    out = {'status': prob.status, 'terms': N, 'solve_s': elapsed, 'Abar': Abar,
+           'Bbar': Bbar, 'form': form,
+           'Z': None if con.dual_value is None else np.asarray(con.dual_value)}
     if Y.value is not None:
         out['trace_y'] = float(np.trace(Y.value))
         out['K'] = W.value @ np.linalg.inv(Y.value)

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from certify import dual_upper_bound, feasible_lower_bound, feasible_radius
 from dense_reference import coupled_matrices, theorem3_dense
 from models import coupled_model
 
@@ -30,14 +31,23 @@ FAST = dict(worst_case_reference=False, verify=False)
 @pytest.mark.parametrize('nonaffine', [False, True], ids=['affine', 'nonaffine'])
 @pytest.mark.parametrize('order', [1, 2])
 def test_trace_y_matches_an_independent_dense_formulation(nonaffine, order):
+    """Certified, trusting no solver status (test/certify.py): the reference's multiplier
+    bounds tr Y* from above, the package's (Y, W), verified feasible in the reference's
+    own LMI, from below; the bracket is narrower than 1e-6."""
     A, B = coupled_matrices(nonaffine, 3)
-    ref = theorem3_dense(A, B, np.eye(4), np.eye(1), 3, order,
-                         points=order + (40 if nonaffine else 2),
+    Q, R = np.eye(4), np.eye(1)
+    ref = theorem3_dense(A, B, Q, R, 3, order, points=order + (40 if nonaffine else 2),
                          abstol=1e-8, reltol=1e-8, feastol=1e-8)
     r = synthesize(coupled_model(nonaffine, 3), 'pc', order=order, **FAST)
-    assert ref['status'] == 'optimal' and r.ok and r.formulation == 'coupled'
-    assert r.solver == 'clarabel'
-    assert r.trace_y == pytest.approx(ref['trace_y'], rel=1e-6)
+    assert r.ok and r.formulation == 'coupled' and r.solver == 'clarabel'
+    a, b, N = ref['Abar'][None], ref['Bbar'][None], ref['terms']
+    upper = dual_upper_bound([ref['form']], [ref['Z']], 4, 1, feasible_radius(a, b, Q, R, N))
+    lower, shrink = feasible_lower_bound(a, b, Q, R, r.Y, r.W, N)
+    assert shrink >= 1 - 1e-6  # feasible in the reference's coordinates to 1e-6 too
+    # The optimum lies in [lower, upper]; the package's own point may exceed it by its
+    # solver's feasibility tolerance, so its value is held to the bracket's tolerance.
+    assert lower <= upper and abs(r.trace_y - upper) <= 1e-6 * abs(upper)
+    assert upper - lower <= 1e-6 * abs(upper), (lower, upper, ref['status'])
     assert np.allclose(r.K, ref['K'], rtol=1e-4, atol=1e-5)
 
 

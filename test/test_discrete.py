@@ -293,8 +293,17 @@ def test_the_lower_bound_design_of_the_anchor(f16):
                      [Bb.T @ P @ Ab, gal.Rbar + Bb.T @ P @ Bb]])
         prob = cp.Problem(cp.Maximize(cp.trace(P)), [0.5 * (M + M.T) >> 0])
         prob.solve(solver='CLARABEL')
-        assert prob.status == 'optimal'
-        assert np.trace(Pbar) == pytest.approx(prob.value, rel=1e-7)
+        # No solver status is trusted: every feasible P has P ⪯ P_K, the cost matrix of any
+        # stabilising K ([I; K]ᵀ M(P) [I; K] ⪰ 0, iterated), so the gain of cvxpy's P bounds
+        # max tr P from above, exactly (a Lyapunov solve); Pbar, which satisfies the DARE,
+        # attains it within 1e-7.
+        Pc = np.asarray(P.value)
+        Kc = -np.linalg.solve(gal.Rbar + Bb.T @ Pc @ Bb, Bb.T @ Pc @ Ab)
+        Acl = Ab + Bb @ Kc
+        assert max(abs(np.linalg.eigvals(Acl))) < 1
+        upper = np.trace(sla.solve_discrete_lyapunov(Acl.T, gal.Qbar + Kc.T @ gal.Rbar @ Kc))
+        assert np.trace(Pbar) <= upper * (1 + 1e-12)
+        assert upper - np.trace(Pbar) <= 1e-7 * np.trace(Pbar), (upper, prob.status)
     held = f16.held(0.1)
     gal = galerkin(held, generate_expansion(1, held.densities))
     Pbar, _ = galerkin_riccati(gal.Abar, gal.Bbar, gal.Qbar, gal.Rbar)

@@ -92,7 +92,7 @@ def test_monte_carlo_lmi_against_an_independent_cvxpy_formulation(rng):
     the package's tr Y; CVXOPT's is 3.4e-8 above.)
     """
     cp = pytest.importorskip('cvxpy')
-    from certify import dual_upper_bound, feasible_lower_bound
+    from certify import dual_upper_bound, feasible_lower_bound, feasible_radius, inverse_schur_lmi
 
     from pc_robust_ros.core.problem import sample_parameters
 
@@ -114,13 +114,18 @@ def test_monte_carlo_lmi_against_an_independent_cvxpy_formulation(rng):
         except cp.error.SolverError:
             continue
         if all(c.dual_value is not None for c in cons):
+            forms = [lambda Y, W, a=a, b=b: inverse_schur_lmi(a, b, model.Q, model.R, Y, W)
+                     for a, b in zip(A, B, strict=True)]
             bounds[f'{solver} {prob.status}'] = dual_upper_bound(
-                A, B, model.Q, model.R, [c.dual_value for c in cons])
+                forms, [c.dual_value for c in cons], n, m,
+                feasible_radius(A, B, model.Q, model.R))
     assert bounds, 'neither solver returned multipliers'
     upper = min(bounds.values())
     lower, shrink = feasible_lower_bound(A, B, model.Q, model.R, ours.Y, ours.W)
     assert shrink >= 1 - 1e-8
-    assert lower <= ours.trace_y <= upper
+    # The optimum lies in [lower, upper]; the package's own point may exceed it by its
+    # solver's feasibility tolerance, so its value is held to the bracket's tolerance.
+    assert lower <= upper and abs(ours.trace_y - upper) <= 1e-7 * abs(upper)
     assert upper - lower <= 1e-7 * abs(upper), (lower, bounds)
 
 
