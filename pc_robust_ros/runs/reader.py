@@ -16,25 +16,31 @@ reader (``bench/bench_runs.py``).
 
 from __future__ import annotations
 
-import io
 import os
-import struct
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any, NamedTuple
+from typing import IO, Any
 
 import numpy as np
 import yaml
-from mcap.exceptions import EndOfFile, McapError
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
-from mcap.records import Statistics as McapStatistics
-from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
+from mcap.exceptions import EndOfFile
+from mcap.records import Channel, Schema
 from numpy.typing import NDArray
 
 from .cdr import DECODERS, layout
 from .errors import RunLogError
+from .salvage import (
+    BROKEN,
+    MAGIC_SIZE,
+    MCAP0_MAGIC,
+    Contents,
+    Damage,
+    RawMessage,
+    RunCorruptError,
+    read_complete,
+    read_stream,
+)
 from .schema import FLOAT64, FLOAT64_MULTIARRAY, METADATA_FILE, REINDEX_RECORD
 
 __all__ = ['RunReader', 'TopicInfo', 'RunMessage', 'RawMessage', 'TopicSeries', 'Damage',
@@ -42,53 +48,8 @@ __all__ = ['RunReader', 'TopicInfo', 'RunMessage', 'RawMessage', 'TopicSeries', 
 
 FloatArray = NDArray[np.float64]
 
-_MAGIC = b'\x89MCAP0\r\n'
 #: What a warning about a cut-off run tells the user to do ({run}: the run's path).
 REINDEX_HINT = 'run `pc-robust reindex {run}` to make it a complete rosbag2 run'
-#: Exceptions of the mcap library and of struct that mean "this record is broken".
-_BROKEN = (McapError, CRCValidationError, struct.error, UnicodeDecodeError, ValueError,
-           IndexError)
-
-
-class RunCorruptError(RunLogError):
-    """A file whose records break before its end: not a cut-off, damage.
-
-    Attributes
-    ----------
-    offset
-        Bytes of intact records from the start of the file (before the damage).
-    """
-
-    def __init__(self, path: str | os.PathLike[str], reason: str, offset: int) -> None:
-        self.offset = offset
-        super().__init__(path, reason)
-
-
-@dataclass(frozen=True)
-class Damage:
-    """Why a file's records end before its footer, and where.
-
-    Attributes
-    ----------
-    kind
-        ``'cut'`` (the file ends early: a crash) or ``'corrupt'`` (salvaged up to damage).
-    where
-        ``'before the first record'``, ``'no summary'``, ``'in the summary'``,
-        ``'incomplete record'``, ``'zeros'``, ``'closing magic'`` or, for damage,
-        what broke.
-    offset
-        Bytes of intact records kept, from the start of the file.
-    size
-        The file's size in bytes.
-    chunks
-        Complete chunks read.
-    """
-
-    kind: str
-    where: str
-    offset: int
-    size: int
-    chunks: int
 
 
 @dataclass(frozen=True)
@@ -166,159 +127,6 @@ class TopicSeries:
     publish_time_ns: NDArray[np.int64]
     values: Any
     labels: tuple[str, ...] | None = None
-
-
-class RawMessage(NamedTuple):
-    """A message as read: its times, channel id, sequence and CDR bytes."""
-
-    log_time: int
-    channel_id: int
-    publish_time: int
-    sequence: int
-    data: bytes
-
-
-@dataclass
-class _Contents:
-    """Everything a file's records hold, as the two reading paths collect it."""
-
-    header: tuple[str, str] | None = None
-    schemas: dict[int, Schema] | None = None
-    channels: dict[int, Channel] | None = None
-    metadata: dict[str, dict[str, str]] | None = None
-    messages: list[RawMessage] | None = None
-    chunks: int = 0
-    statistics: McapStatistics | None = None
-    damage: Damage | None = None
-
-    def __post_init__(self) -> None:
-        self.schemas = {} if self.schemas is None else self.schemas
-        self.channels = {} if self.channels is None else self.channels
-        self.metadata = {} if self.metadata is None else self.metadata
-        self.messages = [] if self.messages is None else self.messages
-
-    def take(self, record: Any) -> None:
-        """Keep what a record of the data section says (chunks are broken up by the caller)."""
-        if isinstance(record, Message):
-            self.messages.append(RawMessage(record.log_time, record.channel_id,  # type: ignore
-                                          record.publish_time, record.sequence, record.data))
-        elif isinstance(record, Schema):
-            self.schemas[record.id] = record  # type: ignore[index]
-        elif isinstance(record, Channel):
-            self.channels[record.id] = record  # type: ignore[index]
-        elif isinstance(record, Metadata):
-            self.metadata[record.name] = dict(record.metadata)  # type: ignore[index]
-        elif isinstance(record, Header):
-            self.header = (record.profile, record.library)
-        elif isinstance(record, McapStatistics):
-            self.statistics = record
-
-
-def _read_complete(f: IO[bytes], validate: bool) -> _Contents:
-    """Read a file that has a footer and a summary with mcap's seeking reader."""
-    reader = SeekingReader(f, validate_crcs=validate, record_size_limit=None)
-    summary = reader.get_summary()
-    if summary is None:
-        raise McapError('the file has no summary section')
-    got = _Contents(header=None, schemas=dict(summary.schemas),
-                    channels=dict(summary.channels), statistics=summary.statistics)
-    header = reader.get_header()
-    got.header = (header.profile, header.library)
-    for record in reader.iter_metadata():
-        got.metadata[record.name] = dict(record.metadata)  # type: ignore[index]
-    for _, channel, m in reader.iter_messages(log_time_order=False):
-        got.messages.append(RawMessage(m.log_time, channel.id, m.publish_time,  # type: ignore
-                                     m.sequence, m.data))
-    got.chunks = len(summary.chunk_indexes)
-    return got
-
-
-_HEAD = struct.Struct('<BQ')
-_OPCODE_DATA_END, _OPCODE_FOOTER = 0x0F, 0x02
-
-
-def _frame(data: bytes) -> tuple[int, str, bool]:
-    """Walk the record framing (opcode, length) of a file; return where intact records end.
-
-    Returns the end offset of the last complete top-level record, why the walk
-    stopped (``''`` at the footer, ``'end'``, ``'zeros'``, ``'opcode 0'`` or
-    ``'incomplete record'``) and whether the data-end record was passed.
-    """
-    pos, size, in_summary = 8, len(data), False
-    while pos < size:
-        if size - pos < _HEAD.size:
-            return pos, 'incomplete record', in_summary
-        op, length = _HEAD.unpack_from(data, pos)
-        if op == 0:
-            zeros = data.count(0, pos) == size - pos
-            return pos, 'zeros' if zeros else 'opcode 0', in_summary
-        end = pos + _HEAD.size + length
-        if end > size:
-            return pos, 'incomplete record', in_summary
-        pos = end
-        if op == _OPCODE_DATA_END:
-            in_summary = True
-        elif op == _OPCODE_FOOTER:
-            return pos, '', in_summary
-    return pos, 'end', in_summary
-
-
-def _read_stream(data: bytes, path: Path, salvage: bool) -> _Contents:
-    """Read the intact records of a file in order, with mcap's stream reader.
-
-    The record framing decides where the intact records end; the library parses
-    them. Only complete chunks whose CRC holds are kept. A file that simply ends
-    early is cut off (``damage.kind == 'cut'``); one whose records break before its
-    end is corrupt, raised as :class:`RunCorruptError` unless ``salvage``.
-    """
-    got = _Contents()
-    size = len(data)
-    if size < 8 and _MAGIC.startswith(data):
-        got.damage = Damage('cut', 'before the first record', 0, size, 0)
-        return got
-    if data[:8] != _MAGIC:
-        raise RunCorruptError(path, 'corrupt MCAP file: not an MCAP file (bad magic)', 0)
-    end, stop, in_summary = _frame(data)
-    if stop == 'opcode 0':
-        damage = f'invalid record (opcode 0x00) at byte {end}'
-        if not salvage:
-            raise RunCorruptError(path, f'corrupt MCAP file: {damage}', end)
-    good = 8
-    prefix = io.BytesIO(data[:end])
-    try:
-        for record in StreamReader(prefix, emit_chunks=True, record_size_limit=None).records:
-            if isinstance(record, Chunk):
-                for inner in breakup_chunk(record, validate_crc=True):
-                    got.take(inner)
-                got.chunks += 1
-            else:
-                got.take(record)
-            good = prefix.tell()  # the end of the records read so far
-    except EndOfFile:
-        pass  # the intact prefix ends without a footer: a cut-off
-    except _BROKEN as exc:
-        last = prefix.tell() >= end
-        if not (last and stop in ('end', 'zeros', 'incomplete record')):
-            reason = (f'a chunk CRC does not match its data (record at byte {good})'
-                      if isinstance(exc, CRCValidationError) else f'{exc} (record at byte {good})')
-            if not salvage:
-                raise RunCorruptError(path, f'corrupt MCAP file: {reason}', good) from None
-            got.damage = Damage('corrupt', reason, good, size, got.chunks)
-            return got
-        # The last record is complete in length but not in content (a crash left it
-        # unwritten): a cut-off like any other.
-        stop = 'incomplete record'
-        end = good
-    if stop == 'opcode 0':
-        got.damage = Damage('corrupt', damage, end, size, got.chunks)
-    elif stop == '':
-        rest = data[end:]
-        if rest != _MAGIC:
-            got.damage = Damage('cut', 'closing magic', end, size, got.chunks)
-    else:
-        where = {'end': 'in the summary' if in_summary else 'no summary'}.get(stop, stop)
-        got.damage = Damage('cut', where, end, size, got.chunks)
-    return got
 
 
 class RunReader:
@@ -404,19 +212,19 @@ class RunReader:
         self._describe(got)
 
     # -- reading -----------------------------------------------------------------------
-    def _read(self, f: IO[bytes], size: int, salvage: bool) -> _Contents:
+    def _read(self, f: IO[bytes], size: int, salvage: bool) -> Contents:
         if size >= 16:
-            f.seek(size - 8)
-            if f.read(8) == _MAGIC:
+            f.seek(size - MAGIC_SIZE)
+            if f.read(MAGIC_SIZE) == MCAP0_MAGIC:
                 try:
                     f.seek(0)
-                    return _read_complete(f, validate=True)
-                except _BROKEN + (EndOfFile,):
+                    return read_complete(f, validate=True)
+                except BROKEN + (EndOfFile,):
                     # A chunk whose CRC fails, or a footer without a usable summary: read
                     # the records in order, which finds (or salvages up to) the damage.
                     pass
         f.seek(0)
-        return _read_stream(f.read(), self.path, salvage)
+        return read_stream(f.read(), self.path, salvage)
 
     def _locate(self, p: Path) -> Path:
         if p.is_file():
@@ -445,7 +253,7 @@ class RunReader:
         return found[0]
 
     # -- what was read -----------------------------------------------------------------
-    def _describe(self, got: _Contents) -> None:
+    def _describe(self, got: Contents) -> None:
         counts: dict[int, int] = {}
         for m in self._messages:
             counts[m.channel_id] = counts.get(m.channel_id, 0) + 1
