@@ -117,76 +117,102 @@ def headline(rows: Iterable[dict[str, Any]], *, p_tol: float = 0.01, y_tol: floa
     """
     rows = list(rows)
     sizes = size_statistics(rows)
-    wc = sizes[Method.WORST_CASE]
     pc = [e for e in sizes[Method.PC] if e['status'] == Status.OPTIMAL and e['p_norm'] is not None]
-    if wc is not None and solve_ok(wc):
-        ref = {'source': Method.WORST_CASE.value, 'p_norm': wc['p_norm'], 'trace_y': wc['trace_y'],
-               'lmi_size': wc['lmi_size']}
-    elif pc:
-        ref = {'source': f'pc order {pc[-1]["order"]}', 'p_norm': pc[-1]['p_norm'],
-               'trace_y': pc[-1]['trace_y'], 'lmi_size': pc[-1]['lmi_size'],
-               'note': 'no optimal worst-case design (unbounded support?): the highest PC '
-                       'order stands in for the limit, which for unbounded support need not '
-                       'exist (docs/numerics.md §5)'}
-    else:
-        ref = {'source': None, 'p_norm': None, 'trace_y': None, 'lmi_size': None}
-
-    def within(v: float | None, k: str, tol: float) -> bool:
-        return v is not None and ref[k] is not None and abs(v - ref[k]) <= tol * abs(ref[k])
-
+    ref = _converged(sizes[Method.WORST_CASE], pc)
     # When the reference is the highest PC order, that order is trivially within: leave it out.
     ref_order = pc[-1]['order'] if ref['source'] not in (None, Method.WORST_CASE) else None
     pc_judged = [e for e in sizes[Method.PC] if e['order'] != ref_order]
+    counts, others = _statuses(rows)
+    return {
+        'converged': ref,
+        'p_norm': _criterion(rows, sizes, pc_judged, ref, 'p_norm', p_tol, confidence),
+        'trace_y': _criterion(rows, sizes, pc_judged, ref, 'trace_y', y_tol, confidence),
+        'equal_mass': _equal_mass(pc, sizes[Method.MC], mass_order),
+        'status_counts': counts,
+        'not_optimal': others,
+        'confidence': confidence,
+        'definitions': _definitions(confidence, mass_order),
+    }
 
-    def criterion(k: str, tol: float) -> dict[str, Any]:
-        pc_order = _settles([(e['order'], e['status'] == Status.OPTIMAL and within(e[k], k, tol))
-                             for e in pc_judged])
-        pc_size = next((e['lmi_size'] for e in sizes[Method.PC] if e['order'] == pc_order), None)
-        mean_S = _settles([(e['samples'], within(e[k]['mean'], k, tol)) for e in sizes[Method.MC]])
-        frac = {}
-        for e in sizes[Method.MC]:
-            grp = [r for r in rows if r['method'] == Method.MC and r['samples'] == e['samples']]
-            frac[e['samples']] = sum(solve_ok(r) and within(r[k], k, tol) for r in grp) / len(grp)
-        conf_S = _settles([(S, f >= confidence) for S, f in frac.items()])
-        size = {e['samples']: e['lmi_size'] for e in sizes[Method.MC]}
-        mean_size = size.get(mean_S)
-        conf_size = size.get(conf_S)
-        return {
-            'tolerance': tol,
-            'pc_order': pc_order, 'pc_lmi_size': pc_size,
-            'mc_mean_samples': mean_S, 'mc_mean_lmi_size': mean_size,
-            'mc_confidence_samples': conf_S, 'mc_confidence_lmi_size': conf_size,
-            'ratio_mean': None if not (pc_size and mean_size) else mean_size / pc_size,
-            'ratio_confidence': None if not (pc_size and conf_size) else conf_size / pc_size,
-            'mc_fraction_within': {str(S): f for S, f in frac.items()},
-        }
 
-    mass: dict[str, Any] | None = None
+def _converged(wc: dict[str, Any] | None, pc: list[dict[str, Any]]) -> dict[str, Any]:
+    """Return the converged values: the worst-case design's, else the highest PC order's."""
+    if wc is not None and solve_ok(wc):
+        return {'source': Method.WORST_CASE.value, 'p_norm': wc['p_norm'],
+                'trace_y': wc['trace_y'], 'lmi_size': wc['lmi_size']}
+    if pc:
+        return {'source': f'pc order {pc[-1]["order"]}', 'p_norm': pc[-1]['p_norm'],
+                'trace_y': pc[-1]['trace_y'], 'lmi_size': pc[-1]['lmi_size'],
+                'note': 'no optimal worst-case design (unbounded support?): the highest PC '
+                        'order stands in for the limit, which for unbounded support need not '
+                        'exist (docs/numerics.md §5)'}
+    return {'source': None, 'p_norm': None, 'trace_y': None, 'lmi_size': None}
+
+
+def _criterion(rows: list[dict[str, Any]], sizes: dict[str, Any],
+               pc_judged: list[dict[str, Any]], ref: dict[str, Any], k: str, tol: float,
+               confidence: float) -> dict[str, Any]:
+    """Return the sizes from which PC and MC stay within ``tol`` of the converged ``k``."""
+    def within(v: float | None) -> bool:
+        return v is not None and ref[k] is not None and abs(v - ref[k]) <= tol * abs(ref[k])
+
+    pc_order = _settles([(e['order'], e['status'] == Status.OPTIMAL and within(e[k]))
+                         for e in pc_judged])
+    pc_size = next((e['lmi_size'] for e in sizes[Method.PC] if e['order'] == pc_order), None)
+    mean_S = _settles([(e['samples'], within(e[k]['mean'])) for e in sizes[Method.MC]])
+    frac = {}
+    for e in sizes[Method.MC]:
+        grp = [r for r in rows if r['method'] == Method.MC and r['samples'] == e['samples']]
+        frac[e['samples']] = sum(solve_ok(r) and within(r[k]) for r in grp) / len(grp)
+    conf_S = _settles([(S, f >= confidence) for S, f in frac.items()])
+    size = {e['samples']: e['lmi_size'] for e in sizes[Method.MC]}
+    mean_size = size.get(mean_S)
+    conf_size = size.get(conf_S)
+    return {
+        'tolerance': tol,
+        'pc_order': pc_order, 'pc_lmi_size': pc_size,
+        'mc_mean_samples': mean_S, 'mc_mean_lmi_size': mean_size,
+        'mc_confidence_samples': conf_S, 'mc_confidence_lmi_size': conf_size,
+        'ratio_mean': None if not (pc_size and mean_size) else mean_size / pc_size,
+        'ratio_confidence': None if not (pc_size and conf_size) else conf_size / pc_size,
+        'mc_fraction_within': {str(S): f for S, f in frac.items()},
+    }
+
+
+def _equal_mass(pc: list[dict[str, Any]], mc: list[dict[str, Any]], mass_order: int
+                ) -> dict[str, Any] | None:
+    """Return PC of order ``mass_order`` against the smallest S of at least its mass."""
     cands = [e for e in pc if e['order'] <= mass_order and e['certified_mass'] is not None]
-    mc_mass = [(e['samples'], e['certified_mass']['mean'], e) for e in sizes[Method.MC]
+    mc_mass = [(e['samples'], e['certified_mass']['mean'], e) for e in mc
                if e['certified_mass']['mean'] is not None]
-    if cands and mc_mass:
-        p = cands[-1]
-        m_pc = p['certified_mass']
-        hit = next(((S, m, e) for S, m, e in mc_mass if m >= m_pc), None)
-        interp = None
-        xs = np.log([S for S, _, _ in mc_mass])
-        ms = np.array([m for _, m, _ in mc_mass])
-        if ms.size >= 2 and ms.min() <= m_pc <= ms.max() and np.all(np.diff(ms) > 0):
-            interp = float(np.exp(np.interp(m_pc, ms, xs)))
-        mass = {
-            'pc_order': p['order'], 'pc_lmi_size': p['lmi_size'], 'pc_certified_mass': m_pc,
-            'pc_p_norm': p['p_norm'], 'pc_trace_y': p['trace_y'],
-            'mc_samples': None if hit is None else hit[0],
-            'mc_lmi_size': None if hit is None else hit[2]['lmi_size'],
-            'mc_certified_mass_mean': None if hit is None else hit[1],
-            'mc_p_norm_mean': None if hit is None else hit[2]['p_norm']['mean'],
-            'mc_p_norm_std': None if hit is None else hit[2]['p_norm']['std'],
-            'mc_trace_y_mean': None if hit is None else hit[2]['trace_y']['mean'],
-            'ratio': None if hit is None or not p['lmi_size'] else
-            hit[2]['lmi_size'] / p['lmi_size'],
-            'mc_samples_interpolated': interp,
-        }
+    if not (cands and mc_mass):
+        return None
+    p = cands[-1]
+    m_pc = p['certified_mass']
+    hit = next(((S, m, e) for S, m, e in mc_mass if m >= m_pc), None)
+    interp = None
+    xs = np.log([S for S, _, _ in mc_mass])
+    ms = np.array([m for _, m, _ in mc_mass])
+    if ms.size >= 2 and ms.min() <= m_pc <= ms.max() and np.all(np.diff(ms) > 0):
+        interp = float(np.exp(np.interp(m_pc, ms, xs)))
+    return {
+        'pc_order': p['order'], 'pc_lmi_size': p['lmi_size'], 'pc_certified_mass': m_pc,
+        'pc_p_norm': p['p_norm'], 'pc_trace_y': p['trace_y'],
+        'mc_samples': None if hit is None else hit[0],
+        'mc_lmi_size': None if hit is None else hit[2]['lmi_size'],
+        'mc_certified_mass_mean': None if hit is None else hit[1],
+        'mc_p_norm_mean': None if hit is None else hit[2]['p_norm']['mean'],
+        'mc_p_norm_std': None if hit is None else hit[2]['p_norm']['std'],
+        'mc_trace_y_mean': None if hit is None else hit[2]['trace_y']['mean'],
+        'ratio': None if hit is None or not p['lmi_size'] else
+        hit[2]['lmi_size'] / p['lmi_size'],
+        'mc_samples_interpolated': interp,
+    }
+
+
+def _statuses(rows: list[dict[str, Any]]
+              ) -> tuple[dict[str, dict[str, int]], list[dict[str, Any]]]:
+    """Return the status counts per method, and the rows that are not optimal."""
     counts: dict[str, dict[str, int]] = {}
     others = []
     for r in rows:
@@ -195,29 +221,24 @@ def headline(rows: Iterable[dict[str, Any]], *, p_tol: float = 0.01, y_tol: floa
         if r['status'] != Status.OPTIMAL:
             others.append({k: r[k] for k in ('method', 'order', 'samples', 'repeat', 'seed',
                                              'status', 'reason')})
+    return counts, others
+
+
+def _definitions(confidence: float, mass_order: int) -> dict[str, str]:
     return {
-        'converged': ref,
-        'p_norm': criterion('p_norm', p_tol),
-        'trace_y': criterion('trace_y', y_tol),
-        'equal_mass': mass,
-        'status_counts': counts,
-        'not_optimal': others,
-        'confidence': confidence,
-        'definitions': {
-            'converged': 'worst-case (vertex) design when bounded and optimal, else the '
-                         'highest PC order',
-            'within': '|v - v_conv| / |v_conv| <= tolerance',
-            'pc': 'lowest order from which it and every higher order of the sweep are within',
-            'mc_mean': 'smallest S from which, at it and every larger S, the mean over '
-                       'optimal repeats is within',
-            'mc_confidence': f'smallest S from which, at it and every larger S, at least '
-                             f'{100 * confidence:g}% of the repeats are within (non-optimal '
-                             'solves count as misses)',
-            'size': 'lmi_size: (N+1)(2n+m) for PC of order N, S(2n+m) for MC',
-            'ratio': 'MC lmi_size / PC lmi_size',
-            'equal_mass': 'smallest S whose mean certified mass >= that of PC order '
-                          f'{mass_order}; interpolated log-linearly in S',
-        },
+        'converged': 'worst-case (vertex) design when bounded and optimal, else the '
+                     'highest PC order',
+        'within': '|v - v_conv| / |v_conv| <= tolerance',
+        'pc': 'lowest order from which it and every higher order of the sweep are within',
+        'mc_mean': 'smallest S from which, at it and every larger S, the mean over '
+                   'optimal repeats is within',
+        'mc_confidence': f'smallest S from which, at it and every larger S, at least '
+                         f'{100 * confidence:g}% of the repeats are within (non-optimal '
+                         'solves count as misses)',
+        'size': 'lmi_size: (N+1)(2n+m) for PC of order N, S(2n+m) for MC',
+        'ratio': 'MC lmi_size / PC lmi_size',
+        'equal_mass': 'smallest S whose mean certified mass >= that of PC order '
+                      f'{mass_order}; interpolated log-linearly in S',
     }
 
 
