@@ -83,6 +83,27 @@ def message_class(type_name: str) -> Any:
         raise ValueError(f'message type {type_name!r} is not installed') from None
 
 
+#: The node name of an endpoint whose node's graph information has not arrived yet.
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
+#: Seconds to wait for the names of subscribers that discovery has not named yet.
+NAME_PATIENCE = 2.0
+
+
+def _named_subscriptions(node: Any, topic: str, patience: float = NAME_PATIENCE) -> list[Any]:
+    """Return the topic's subscriptions, waiting up to ``patience`` s for unnamed ones.
+
+    DDS discovers an endpoint before the ROS graph message that names its node: under
+    load the name reads ``_NODE_NAME_UNKNOWN_`` for a while (seen in 2 of 2 loaded runs
+    of test_replay). The graph cache fills in by itself, without spinning.
+    """
+    end = time.monotonic() + patience
+    while True:
+        subs = node.get_subscriptions_info_by_topic(topic)
+        if all(s.node_name != UNKNOWN_NODE for s in subs) or time.monotonic() >= end:
+            return subs
+        time.sleep(0.05)
+
+
 def loss_warnings(node: Any, topics: Mapping[str, TopicInfo]) -> list[str]:
     """Return why a matched subscriber (or a best-effort topic) may not receive everything.
 
@@ -96,10 +117,11 @@ def loss_warnings(node: Any, topics: Mapping[str, TopicInfo]) -> list[str]:
             out.append(f'{topic} was recorded best effort and is replayed so: delivery is not '
                        'guaranteed')
             continue
-        for sub in node.get_subscriptions_info_by_topic(topic):
+        for sub in _named_subscriptions(node, topic):
             if sub.node_name == node.get_name():
                 continue
-            who = f'{sub.node_namespace.rstrip("/")}/{sub.node_name}'
+            who = (f'{sub.node_namespace.rstrip("/")}/{sub.node_name}'
+                   if sub.node_name != UNKNOWN_NODE else 'a subscriber (its node not yet named)')
             if sub.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT:
                 out.append(f'{who} subscribes to {topic} best effort: it may lose messages')
     return out
