@@ -24,7 +24,8 @@ from numpy.typing import NDArray
 
 from .names import Status
 
-__all__ = ['BlockGroup', 'SDP', 'SolveOutcome', 'sym_basis', 'sym_from_coords', 'svec_indices']
+__all__ = ['BlockGroup', 'SDP', 'SolveOutcome', 'sym_basis', 'sym_from_coords', 'svec_indices',
+           'smat']
 
 FloatArray = NDArray[np.float64]
 
@@ -56,6 +57,18 @@ def sym_basis(n: int) -> FloatArray:
     E[idx, rows, cols] = 1.0
     E[idx, cols, rows] = 1.0
     return E
+
+
+def smat(v: FloatArray, k: int) -> FloatArray:
+    """Return the symmetric ``k x k`` matrices of svec coordinates ``v`` (the inverse of svec).
+
+    ``v`` has shape ``(..., k(k+1)/2)`` in the order of :func:`svec_indices`.
+    """
+    rows, cols, scale = svec_indices(k)
+    out = np.zeros((*v.shape[:-1], k, k))
+    out[..., rows, cols] = v / scale
+    out[..., cols, rows] = v / scale
+    return out
 
 
 def sym_from_coords(y: FloatArray, n: int) -> FloatArray:
@@ -145,7 +158,14 @@ class SDP:
 
 @dataclass(frozen=True)
 class SolveOutcome:
-    """What a solver returned for an :class:`SDP`."""
+    """What a solver returned for an :class:`SDP`.
+
+    ``z``, when the backend gives it, holds the dual multipliers of the LMI blocks:
+    one ``(J, k, k)`` array per group, ``Z_j ⪰ 0``, for the program as posed (the
+    objective ``c`` unscaled), so that ``c_i + Σ_j tr(Z_j F_ji) = 0`` and
+    ``tr(Z_j F_j(x)) = 0`` at the optimum. By the envelope theorem the optimal
+    value then moves by ``Σ_j tr(Z_j ∂F_j(x)/∂θ)`` when the data move with θ.
+    """
 
     status: Status
     x: FloatArray | None
@@ -155,6 +175,7 @@ class SolveOutcome:
     solve_time_s: float
     objective: float = math.nan
     info: dict[str, float] = field(default_factory=dict)
+    z: tuple[FloatArray, ...] | None = field(default=None, compare=False, repr=False)
 
     @property
     def ok(self) -> bool:

@@ -13,12 +13,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
 from .names import Status
-from .sdp import SDP, SolveOutcome
+from .sdp import SDP, SolveOutcome, smat
 from .subspace import large_group, many_blocks, solve_on_points, solve_on_subspace
 
 __all__ = ['SOLVERS', 'CVXPY_PREFIX', 'solve_sdp', 'check_solver', 'cvxpy_solvers',
@@ -95,7 +96,20 @@ def _solve_clarabel(sdp: SDP, time_limit: float, relaxation: bool = False) -> So
         x = None
     return SolveOutcome(status, x, 'clarabel', f'clarabel: {raw}', int(sol.iterations),
                         float(getattr(sol, 'solve_time', elapsed)) or elapsed,
-                        objective=float(sol.obj_val) * cscale)
+                        objective=float(sol.obj_val) * cscale,
+                        z=_clarabel_duals(sdp, sol.z, cscale) if x is not None else None)
+
+
+def _clarabel_duals(sdp: SDP, z: Any, cscale: float) -> tuple[np.ndarray, ...] | None:
+    """Return the blocks' dual matrices from Clarabel's z (svec per cone, after the equalities)."""
+    z = np.asarray(z, dtype=float)
+    off = 0 if sdp.E is None else int(np.atleast_2d(sdp.E).shape[0])
+    out = []
+    for g in sdp.groups:
+        t = g.size * (g.size + 1) // 2
+        out.append(cscale * smat(z[off:off + g.count * t].reshape(g.count, t), g.size))
+        off += g.count * t
+    return tuple(out) if off == z.size and np.all(np.isfinite(z)) else None
 
 
 def _solve_cvxopt(sdp: SDP, time_limit: float) -> SolveOutcome:
@@ -136,7 +150,21 @@ def _solve_cvxopt(sdp: SDP, time_limit: float) -> SolveOutcome:
     obj = float(r.get('primal objective') or math.nan) * cscale
     return SolveOutcome(status, x, 'cvxopt', f'cvxopt: {raw}', int(r.get('iterations', 0)),
                         elapsed, objective=obj,
-                        info={'relative_gap': float(r.get('relative gap') or math.nan)})
+                        info={'relative_gap': float(r.get('relative gap') or math.nan)},
+                        z=_cvxopt_duals(sdp, r.get('zs'), cscale) if x is not None else None)
+
+
+def _cvxopt_duals(sdp: SDP, zs: Any, cscale: float) -> tuple[np.ndarray, ...] | None:
+    """Return the blocks' dual matrices from cvxopt's zs (one matrix per block, in order)."""
+    if zs is None or len(zs) != sum(g.count for g in sdp.groups):
+        return None
+    out, i = [], 0
+    for g in sdp.groups:
+        # cvxopt keeps the lower triangle of each 's' component.
+        Z = np.stack([np.tril(np.array(zs[i + j], dtype=float)) for j in range(g.count)])
+        out.append(cscale * (Z + np.tril(Z, -1).transpose(0, 2, 1)))
+        i += g.count
+    return tuple(out)
 
 
 def solve_sdp(sdp: SDP, solver: str = 'clarabel', time_limit: float = 600.0,
@@ -171,7 +199,8 @@ def solve_sdp(sdp: SDP, solver: str = 'clarabel', time_limit: float = 600.0,
         # Many point blocks: on an active subset first, all of them when that does not end.
         out = solve_on_points(sdp, [lambda p: backend(p, time_limit)], many_blocks(sdp))
         if out is not None:
-            return out
+            # The duals are those of the subset's program, not of every block.
+            return replace(out, z=None)
         full = backend(sdp, time_limit)
         return replace(full, detail=f'{full.detail} (the active-subset rounds did not end)')
     index = large_group(sdp) if solver == 'clarabel' else None
@@ -184,7 +213,7 @@ def solve_sdp(sdp: SDP, solver: str = 'clarabel', time_limit: float = 600.0,
         relax.append(lambda p: _solve_cvxopt(p, time_limit))
     out = solve_on_subspace(sdp, relax, index)
     if out is not None:
-        return out
+        return replace(out, z=None)  # the duals of the relaxation, not of the full block
     full = backend(sdp, time_limit)
     return replace(full, detail=f'{full.detail} (the active-subspace rounds did not end)')
 
