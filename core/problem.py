@@ -236,7 +236,7 @@ def _check_size(model: UncertainModel, posed: _Posed, points: PointSet | None) -
     """Raise SynthesisError when the LMI's coefficient arrays would exceed LMI_BYTES."""
     n, m = model.n, model.m
     nvar = n * (n + 1) + m * n + n * (n + 1) // 2  # Y, Z, W and X (objective trace_p)
-    if posed.gal is not None:
+    if posed.gal is not None and posed.formulation is not Formulation.SPLIT:
         k = posed.gal.terms * (n if posed.formulation is not Formulation.DENSE else 2 * n + m)
         entries, what = nvar * k * k, f'one block of {k} ({posed.gal.terms} terms)'
     elif points is not None:
