@@ -76,8 +76,9 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
     K = check_shape(K, model.m, model.n, 'K')
     model = with_sample_time(model, sample_time)
     method_ = choice(Method, method, 'method')
-    if method_ is Method.PC_LOWER_BOUND:
-        raise ValueError('method pc_lower_bound designs a gain; certify one with method pc')
+    if method_ in (Method.PC_LOWER_BOUND, Method.COVERAGE):
+        raise ValueError(f'method {method_} designs a gain; certify one with method pc, or '
+                         'find its largest certified box with certify')
     formulation_ = choice(Formulation, formulation, 'formulation')
     if formulation_ is Formulation.DENSE:
         raise ValueError("formulation 'dense' is the Theorem 3 LMI; use auto, split or coupled")

@@ -13,7 +13,7 @@ from enum import Enum
 from typing import Any, TypeVar
 
 __all__ = ['Choice', 'Method', 'Objective', 'Status', 'Formulation', 'Truncation', 'Lmi',
-           'choice']
+           'Certificate', 'choice']
 
 _C = TypeVar('_C', bound='Choice')
 
@@ -60,6 +60,14 @@ class Method(Choice):
     #: Discrete time only: the lower-bound PC design of Tadiparthi and Bhattacharya
     #: (:mod:`pc_robust_ros.core.lower_bound`), for comparison.
     PC_LOWER_BOUND = 'pc_lower_bound'
+    #: The best certificate on a box of given probability (:mod:`pc_robust_ros.core.coverage`);
+    #: asked for with a coverage, not as a method of its own.
+    COVERAGE = 'coverage'
+
+    @classmethod
+    def settable(cls) -> tuple[str, ...]:
+        """Return the values a ``method`` setting takes (coverage is asked for by its level)."""
+        return tuple(v for v in cls.values() if v != cls.COVERAGE.value)
 
 
 class Objective(Choice):
@@ -97,6 +105,19 @@ class Truncation(Choice):
 
     TOTAL = 'total'
     TENSOR = 'tensor'
+
+
+class Certificate(Choice):
+    """How a coverage design's certificate covers its box (:mod:`~pc_robust_ros.core.coverage`)."""
+
+    #: Affine dependence: the LMI at the box's vertices holds on the whole box (exact).
+    VERTICES = 'vertices'
+    #: Polynomial dependence: the LMI at the vertices of the box that the coefficients
+    #: g(Δ) span over the Δ-box holds on a set that contains the Δ-box (a proof).
+    HULL = 'hull'
+    #: Otherwise: the LMI on a grid of the box, and the covered mass measured on a
+    #: seeded sample, with a Clopper-Pearson lower bound.
+    SAMPLE = 'sample'
 
 
 class Lmi(Choice):

@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -58,8 +60,9 @@ from .verify import (
     verify_gain,
 )
 
-__all__ = ['synthesize', 'CERTIFICATE_TOL', 'SINGULAR_Y', 'certified_alpha', 'with_sample_time',
-           'galerkin_closed_loop', 'check_order', 'check_samples', 'region_of']
+__all__ = ['synthesize', 'finish', 'worst_case_reference', 'CERTIFICATE_TOL', 'SINGULAR_Y',
+           'certified_alpha', 'with_sample_time', 'galerkin_closed_loop', 'check_order',
+           'check_samples', 'region_of']
 
 FloatArray = NDArray[np.float64]
 
@@ -182,9 +185,13 @@ _WORST_CASE: OrderedDict[tuple[str, Objective, float], tuple[float, float] | str
     OrderedDict()
 
 
-def _worst_case_gap(model: UncertainModel, objective: Objective, alpha: float, trace_y: float,
-                    trace_p: float) -> tuple[float | None, str]:
-    """Return how much less conservative than the worst case a design is (>= 0), or why not."""
+def worst_case_reference(model: UncertainModel, objective: Objective, alpha: float
+                         ) -> tuple[float, float] | str:
+    """Return tr Y and tr P of the worst-case design of a model, or why it was not computed.
+
+    Solved once per (model, objective, decay rate) and kept: every design of a
+    bounded model compares itself with it.
+    """
     key = (model.hash, objective, alpha)
     if key not in _WORST_CASE:
         try:
@@ -199,7 +206,13 @@ def _worst_case_gap(model: UncertainModel, objective: Objective, alpha: float, t
                                 else f'not computed: the worst-case design is {r.status}')
         if len(_WORST_CASE) > _WORST_CASE_CACHE:
             _WORST_CASE.popitem(last=False)
-    wc = _WORST_CASE[key]
+    return _WORST_CASE[key]
+
+
+def _worst_case_gap(model: UncertainModel, objective: Objective, alpha: float, trace_y: float,
+                    trace_p: float) -> tuple[float | None, str]:
+    """Return how much less conservative than the worst case a design is (>= 0), or why not."""
+    wc = worst_case_reference(model, objective, alpha)
     if isinstance(wc, str):
         return None, wc
     if objective is Objective.TRACE_Y:
@@ -291,6 +304,9 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
     ('optimal', 733.081)
     """
     method_ = choice(Method, method, 'method')
+    if method_ is Method.COVERAGE:
+        raise ValueError('method coverage is asked for by its level: coverage_lqr(model, '
+                         'coverage) or design(model, coverage=...)')
     if theorem not in (2, 3):
         raise ValueError(f'theorem must be 2 or 3, got {theorem!r}')
     objective_ = choice(Objective, objective, 'objective')
@@ -324,15 +340,23 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
         solved = decay_gain(model, problem, alpha, solver)
     else:
         solved = optimal_gain(model, problem, objective_, alpha, solver)
-    return _result(model, problem, solved, order=order, samples=samples, seed=seed,
-                   theorem=theorem, scenario_beta=scenario_beta, verify=verify,
-                   worst_case_reference=worst_case_reference)
+    return finish(model, problem, solved, order=order, samples=samples, seed=seed,
+                  theorem=theorem, scenario_beta=scenario_beta, verify=verify,
+                  worst_case_reference=worst_case_reference)
 
 
-def _result(model: UncertainModel, problem: Problem, solved: Solved, *, order: int,
-            samples: int, seed: int, theorem: int, scenario_beta: float, verify: bool,
-            worst_case_reference: bool) -> SynthesisResult:
-    """Check the certificate of a solve, verify the gain, and describe it all."""
+#: A certified region and its mass, from the certificate P, the gain K and the rate alpha.
+RegionOf = Callable[[FloatArray, FloatArray, float], tuple[dict[str, Any], float | None]]
+
+
+def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: int,
+           samples: int, seed: int, theorem: int, scenario_beta: float, verify: bool,
+           worst_case_reference: bool, region: RegionOf | None = None) -> SynthesisResult:
+    """Check the certificate of a solve, verify the gain, and describe it all.
+
+    ``region``, when given, names the certified region and its mass in place of
+    the hull argument of :func:`region_of` (a coverage design knows its box).
+    """
     att, alpha, method = solved.attempt, solved.alpha, problem.method
     notes = list(problem.notes) + list(solved.notes)
     base = dict(sample_time=model.sample_time, method=method,
@@ -404,7 +428,7 @@ def _result(model: UncertainModel, problem: Problem, solved: Solved, *, order: i
     if notes:
         verification['warnings'] = notes
 
-    region, mass = _region(model, problem, P, K, alpha)
+    region, mass = (region or partial(_region, model, problem))(P, K, alpha)
     gap = None
     if not worst_case_reference:
         verification['worst_case_reference'] = 'skipped (worst_case_reference is false)'

@@ -125,7 +125,7 @@ SYNTHESIS_SETTINGS: tuple[Setting, ...] = (
             'design method: pc (polynomial chaos), mc (Monte-Carlo samples), '
             'worst_case (vertices of the support box), pc_lower_bound (discrete time only: '
             'the lower-bound PC design of Tadiparthi and Bhattacharya, for comparison)',
-            choices=Method.values()),
+            choices=Method.settable()),
     Setting('order', 'integer', 5, 'polynomial-chaos order p (method pc)', low=0, high=60),
     Setting('truncation', 'string', 'total',
             'PC basis truncation: total degree or tensor product (method pc)',
