@@ -35,6 +35,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from .coverage import coverage_design
 from .decay import analyze
 from .model import UncertainModel
 from .names import Method
@@ -42,7 +43,7 @@ from .result import SynthesisResult
 from .synthesis import synthesize
 
 __all__ = ['pc_lqr', 'mc_lqr', 'worst_case_lqr', 'ems_decay_rate', 'pc_dlqr', 'mc_dlqr',
-           'worst_case_dlqr', 'ems_decay_factor']
+           'worst_case_dlqr', 'ems_decay_factor', 'coverage_lqr', 'coverage_dlqr']
 
 
 def pc_lqr(model: UncertainModel, order: int = 5, **options: Any) -> SynthesisResult:
@@ -83,6 +84,47 @@ def worst_case_lqr(model: UncertainModel, **options: Any) -> SynthesisResult:
     box); ``**options`` as for :func:`pc_lqr`.
     """
     return synthesize(model, Method.WORST_CASE, **options)
+
+
+def coverage_lqr(model: UncertainModel, coverage: float, **options: Any) -> SynthesisResult:
+    """Design the best gain certified on a box of probability >= ``coverage`` (Theorem 3).
+
+    Parameters
+    ----------
+    model
+        The uncertain model (independent parameters).
+    coverage
+        c in (0, 1]: the box's probability; 1 (bounded support) is the worst case.
+    **options
+        ``confidence``, ``objective``, ``decay_rate``, ``solver``, ``verify``,
+        ``worst_case_reference``, ``compare`` of
+        :func:`~pc_robust_ros.core.coverage.coverage_design`.
+
+    Returns
+    -------
+    SynthesisResult
+        ``certified_region`` the box, ``certified_mass`` its probability (exact for
+        affine and polynomial models), ``coverage`` the details and comparisons.
+
+    Examples
+    --------
+    >>> from pc_robust_ros.params import load_model
+    >>> r = coverage_lqr(load_model(), 0.99)   # the F-16, d ~ U(-1, 1)
+    >>> r.certified_region['bounds'], round(r.trace_y, 2)
+    ([[-1.0, 0.98000000002]], 728.15)
+    """
+    return coverage_design(model, coverage, **options)
+
+
+def coverage_dlqr(model: UncertainModel, sample_time: float, coverage: float,
+                  **options: Any) -> SynthesisResult:
+    """Design the discrete-time gain certified on a box of probability >= ``coverage``.
+
+    A continuous model is held by zero-order hold over ``sample_time`` (never affine in
+    Δ, so the certificate is sampled, with a Clopper-Pearson bound at ``confidence``);
+    a discrete model must have that period. ``**options`` as for :func:`coverage_lqr`.
+    """
+    return coverage_design(model, coverage, sample_time=_positive(sample_time), **options)
 
 
 def ems_decay_rate(model: UncertainModel, K: Any, order: int = 5, **options: Any

@@ -20,15 +20,16 @@ RESULT_KEYS = (
     'K', 'P', 'Y', 'W', 'trace_y', 'p_norm', 'alpha', 'status', 'reason', 'solver',
     'solve_time_s', 'n_variables', 'blocks', 'method', 'order', 'samples', 'seed',
     'formulation', 'verification', 'worst_case_gap', 'certified_region', 'certified_mass',
-    'scenario_epsilon', 'sample_time', 'rho',
+    'scenario_epsilon', 'sample_time', 'rho', 'coverage',
 )
 
 
 def design_name(report: Any, *, for_path: bool = False) -> str | None:
     """Return the name of a design from its result (or report) dict, or None.
 
-    ``PC order 5``, ``MC S=200 seed 0``, ``worst case``; with ``for_path``, the
-    same as a file-name part: ``pc_order5``, ``mc_S200_seed0``, ``worst_case``. A
+    ``PC order 5``, ``MC S=200 seed 0``, ``worst case``, ``coverage 0.999``; with
+    ``for_path``, the same as a file-name part: ``pc_order5``, ``mc_S200_seed0``,
+    ``worst_case``, ``coverage0.999``. A
     discrete-time design adds its sample time: ``PC order 5 T=0.4 s``, ``pc_order5_T0.4``.
     """
     if not report:
@@ -53,6 +54,10 @@ def _method_name(report: Any, for_path: bool) -> str | None:
     if method is Method.MC:
         s, seed = report.get('samples'), report.get('seed')
         return f'mc_S{s}_seed{seed}' if for_path else f'MC S={s} seed {seed}'
+    if method is Method.COVERAGE:
+        c = (report.get('coverage') or {}).get('requested')
+        level = '' if c is None else f'{c:g}'
+        return f'coverage{level}' if for_path else f'coverage {level}'.rstrip()
     return 'worst_case' if for_path else 'worst case'
 
 
@@ -119,6 +124,11 @@ class SynthesisResult:
         0 for a continuous-time design; T > 0 for a discrete-time one (u_k = K x_k,
         held over T). Its decay rate ``alpha`` is then the per-second rate
         -2 ln(rho) / T, with :attr:`rho` the certified factor per step.
+    coverage
+        Coverage designs (:mod:`~pc_robust_ros.core.coverage`): the coverage asked
+        for (``requested``, ``confidence``), whether it is ``met``, the ``box``, its
+        ``certificate`` kind and ``mass_method``, each face's cost, and the
+        comparisons (``central_box``, ``pc``, ``worst_case``); None otherwise.
     """
 
     K: FloatArray | None
@@ -145,6 +155,7 @@ class SynthesisResult:
     certified_mass: float | None = None
     scenario_epsilon: float | None = None
     sample_time: float = 0.0
+    coverage: dict[str, Any] | None = None
     #: Internal: the block points (coefficients g_k) that carry the certificate.
     points: FloatArray | None = field(default=None, repr=False, compare=False)
 

@@ -59,3 +59,10 @@ def coupled_model(nonaffine=True, d=3):
          ['0.1*(1 + 0.5*d5)' if d >= 5 else '0.1', '0', '-(1 + 0.2*d3)', '-0.3']]
     return flat_model(A, [[0.0], [1.0], [0.0], [0.5]], np.eye(4), [[1.0]], names=names,
                       densities=['uniform(-1, 1)'] * d)
+
+
+def f16_with(f16, density):
+    """The F-16 with another density for its parameter d (e.g. 'normal(0, 0.5)')."""
+    p = dict(f16.source)
+    p['model.uncertainty.densities'] = [density]
+    return model_from_parameters(p)

@@ -1,0 +1,90 @@
+"""One entry point for every design: a method's own points, or a coverage asked for.
+
+The nodes and ``pc-robust synthesize`` call :func:`design` with their settings:
+``coverage`` 0 (the default) designs by the method (:func:`synthesize`); a
+coverage c in (0, 1] designs the best gain certified on a box of probability
+>= c (:func:`~pc_robust_ros.core.coverage.coverage_design`), whatever PC order
+that needs. The settings that only a method's own points use (``order``,
+``truncation``, ``samples``, ``seed``, ``reduce``, ``scenario_beta``) do not apply
+to a coverage design; those that would change what it means are refused.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from .coverage import coverage_design
+from .model import UncertainModel
+from .names import Formulation, Method, choice
+from .result import SynthesisResult
+from .synthesis import synthesize
+from .verify import CONFIDENCE
+
+__all__ = ['design', 'check_coverage']
+
+#: Options of :func:`synthesize` that a coverage design takes as they are.
+_PASSED = ('objective', 'decay_rate', 'solver', 'sample_time', 'verify', 'worst_case_reference')
+#: Options that only a method's own points use.
+_NOT_USED = ('order', 'truncation', 'samples', 'seed', 'reduce', 'scenario_beta', 'cost_bound')
+
+
+def check_coverage(coverage: Any) -> float:
+    """Return ``coverage`` as a float in [0, 1] (0: off), or raise ValueError naming it."""
+    if isinstance(coverage, bool) or not isinstance(coverage, (int, float)) or \
+            not math.isfinite(coverage) or not 0 <= coverage <= 1:
+        raise ValueError(f'coverage must be 0 (off) or a probability in (0, 1], got '
+                         f'{coverage!r}')
+    return float(coverage)
+
+
+def design(model: UncertainModel, method: str = 'pc', *, coverage: float = 0.0,
+           confidence: float = CONFIDENCE, **options: Any) -> SynthesisResult:
+    """Design a gain by ``method``, or for a ``coverage`` when it is > 0.
+
+    Parameters
+    ----------
+    model
+        The uncertain model.
+    method
+        As for :func:`synthesize`; with a coverage it must be ``pc`` (the default).
+    coverage
+        0: off. c in (0, 1]: the best gain whose certificate covers a box of
+        probability >= c.
+    confidence
+        Of the Clopper-Pearson bound of a sampled coverage certificate.
+    **options
+        The keywords of :func:`synthesize`.
+
+    Returns
+    -------
+    SynthesisResult
+
+    Raises
+    ------
+    ValueError
+        For a coverage with another method, Theorem 2, ``maximize_decay`` or a
+        formulation other than auto (naming the field).
+    """
+    c = check_coverage(coverage)
+    if c == 0:
+        return synthesize(model, method, **options)
+    method_ = choice(Method, method, 'method')
+    if method_ is not Method.PC:
+        raise ValueError(f'coverage {c:g} designs for a probability in place of method '
+                         f'{method_}: use method pc (the default) or coverage 0')
+    if options.get('theorem', 3) != 3:
+        raise ValueError('coverage designs the optimal gain of Theorem 3; use theorem 3 or '
+                         'coverage 0')
+    if options.get('maximize_decay'):
+        raise ValueError('maximize_decay is Theorem 2; a coverage design takes decay_rate')
+    if choice(Formulation, options.get('formulation', 'auto'), 'formulation') \
+            is not Formulation.AUTO:
+        raise ValueError('formulation applies to the PC LMI; a coverage design imposes its '
+                         'own box: use formulation auto')
+    unknown = set(options) - set(_PASSED) - set(_NOT_USED) - {'theorem', 'maximize_decay',
+                                                              'formulation'}
+    if unknown:
+        raise ValueError(f'unknown option {sorted(unknown)[0]!r}')
+    return coverage_design(model, c, confidence=confidence,
+                           **{k: options[k] for k in _PASSED if k in options})
