@@ -29,9 +29,9 @@ from .blocks import Layout, galerkin_seed
 from .model import UncertainModel, check_shape
 from .names import Formulation, Method, Status, Truncation, choice
 from .problem import blocks_info, pose
-from .region import scenario_epsilon
 from .result import SynthesisResult
 from .scaling import msqrt
+from .scenario import scenario_epsilon
 from .sdp import SDP, BlockGroup, SolveOutcome, sym_basis, sym_from_coords
 from .solvers import check_solver, solve_sdp
 from .synthesis import (

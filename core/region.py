@@ -17,13 +17,12 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq, linprog
+from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, QhullError
-from scipy.stats import binom
 
 from .model import UncertainModel
 
-__all__ = ['PointSet', 'hull_vertices', 'reduce_points', 'certified_region', 'scenario_epsilon',
+__all__ = ['PointSet', 'hull_vertices', 'reduce_points', 'certified_region',
            'MASS_SAMPLES', 'MASS_SEED']
 
 FloatArray = NDArray[np.float64]
@@ -306,25 +305,3 @@ def certified_region(model: UncertainModel, points: PointSet | None, *, box: boo
     if model.d > 1:
         region['mass_std_error'] = math.sqrt(max(mass * (1 - mass), 0.0) / samples)
     return region, mass
-
-
-def scenario_epsilon(zeta: int, samples: int, beta: float) -> float:
-    """Return the scenario-theory violation bound for a convex program.
-
-    With ``zeta`` decision variables and ``samples`` independent scenarios, the
-    solution violates the constraint of a new scenario with probability at most
-    epsilon, with confidence ``1 - beta``: the smallest epsilon with
-    ``sum_{i<zeta} C(S, i) eps^i (1 - eps)^(S - i) <= beta``
-    (Campi & Garatti 2008, tightening Calafiore & Campi 2006).
-
-    Returns
-    -------
-    float
-        epsilon in (0, 1]; 1.0 when ``samples <= zeta`` (no guarantee).
-    """
-    if not 0 < beta < 1:
-        raise ValueError(f'scenario_beta must be in (0, 1), got {beta}')
-    if samples <= zeta:
-        return 1.0
-    f = lambda eps: float(binom.cdf(zeta - 1, samples, eps)) - beta  # noqa: E731
-    return float(brentq(f, 1e-15, 1.0 - 1e-15, xtol=1e-14, rtol=1e-12))

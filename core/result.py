@@ -20,7 +20,7 @@ RESULT_KEYS = (
     'K', 'P', 'Y', 'W', 'trace_y', 'p_norm', 'alpha', 'status', 'reason', 'solver',
     'solve_time_s', 'n_variables', 'blocks', 'method', 'order', 'samples', 'seed',
     'formulation', 'verification', 'worst_case_gap', 'certified_region', 'certified_mass',
-    'scenario_epsilon', 'sample_time', 'rho', 'coverage',
+    'scenario_epsilon', 'scenario', 'sample_time', 'rho', 'coverage',
 )
 
 
@@ -119,7 +119,11 @@ class SynthesisResult:
         Relative gap of the objective to the worst-case design of the same model.
     certified_region, certified_mass, scenario_epsilon
         Where the certificate holds exactly, its probability, and for Monte-Carlo
-        designs the scenario-theory violation bound.
+        designs the a-priori scenario-theory violation bound.
+    scenario
+        Monte-Carlo designs: both scenario bounds with their β
+        (:func:`~pc_robust_ros.core.scenario.scenario_bounds`): ``a_priori_epsilon``,
+        ``support_constraints`` found and the wait-and-judge ``a_posteriori_epsilon``.
     sample_time
         0 for a continuous-time design; T > 0 for a discrete-time one (u_k = K x_k,
         held over T). Its decay rate ``alpha`` is then the per-second rate
@@ -154,6 +158,7 @@ class SynthesisResult:
     certified_region: dict[str, Any] = field(default_factory=dict)
     certified_mass: float | None = None
     scenario_epsilon: float | None = None
+    scenario: dict[str, Any] | None = None
     sample_time: float = 0.0
     coverage: dict[str, Any] | None = None
     #: Internal: the block points (coefficients g_k) that carry the certificate.

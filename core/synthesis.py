@@ -47,9 +47,10 @@ from .lower_bound import lower_bound_design
 from .model import UncertainModel
 from .names import Formulation, Lmi, Method, Objective, Status, Truncation, choice
 from .problem import Problem, blocks_info, pose
-from .region import PointSet, certified_region, scenario_epsilon
+from .region import PointSet, certified_region
 from .result import SynthesisResult
 from .scaling import Scaling, check_stabilizable
+from .scenario import scenario_bounds, scenario_epsilon, support_constraints
 from .solvers import check_solver
 from .theorems import Solved, decay_gain, max_decay_gain, optimal_gain
 from .verify import (
@@ -226,7 +227,8 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
                maximize_decay: bool = False, cost_bound: float = 10.0,
                formulation: str = 'auto', reduce: bool = True, solver: str = 'auto',
                scenario_beta: float = 1e-6, worst_case_reference: bool = True,
-               sample_time: float = 0.0, verify: bool = True) -> SynthesisResult:
+               sample_time: float = 0.0, verify: bool = True,
+               scenario_support: bool = True) -> SynthesisResult:
     """Design a state-feedback gain u = Kx that is EMS-stabilising for the random plant.
 
     The sign convention is u = K x (python-control's ``lqr`` returns K for u = -K x).
@@ -270,7 +272,7 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
         NAME (``CLARABEL``, ``CVXOPT``, ``SCS``, ``MOSEK``, ...); only an optimal
         status counts.
     scenario_beta
-        Confidence parameter of the scenario bound reported for ``'mc'``.
+        Confidence parameter of the scenario bounds reported for ``'mc'``.
     worst_case_reference
         Also solve the worst-case design, to report ``worst_case_gap``.
     sample_time
@@ -282,6 +284,10 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
         exp(-alpha T) a step, and the cost is Σ_k x_kᵀQx_k + u_kᵀRu_k.
     verify
         Check the gain over the support afterwards.
+    scenario_support
+        ``'mc'``: count the support constraints of the solution (one re-solve per
+        active hull vertex) for the a-posteriori scenario bound
+        (:mod:`~pc_robust_ros.core.scenario`).
 
     Returns
     -------
@@ -340,9 +346,18 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
         solved = decay_gain(model, problem, alpha, solver)
     else:
         solved = optimal_gain(model, problem, objective_, alpha, solver)
+    resolve = None
+    if method_ is Method.MC and scenario_support and not maximize_decay:
+        def resolve(p: Problem) -> Solved:
+            if theorem == 2:
+                return decay_gain(model, p, alpha, solver)
+            return optimal_gain(model, p, solved.objective, alpha, solver)
+    why = ('scenario_support is false' if not scenario_support else
+           'maximize_decay solves a sequence of programs, not one scenario program')
     return finish(model, problem, solved, order=order, samples=samples, seed=seed,
                   theorem=theorem, scenario_beta=scenario_beta, verify=verify,
-                  worst_case_reference=worst_case_reference)
+                  worst_case_reference=worst_case_reference, resolve=resolve,
+                  no_support=why)
 
 
 #: A certified region and its mass, from the certificate P, the gain K and the rate alpha.
@@ -351,11 +366,15 @@ RegionOf = Callable[[FloatArray, FloatArray, float], tuple[dict[str, Any], float
 
 def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: int,
            samples: int, seed: int, theorem: int, scenario_beta: float, verify: bool,
-           worst_case_reference: bool, region: RegionOf | None = None) -> SynthesisResult:
+           worst_case_reference: bool, region: RegionOf | None = None,
+           resolve: Callable[[Problem], Solved] | None = None, no_support: str = ''
+           ) -> SynthesisResult:
     """Check the certificate of a solve, verify the gain, and describe it all.
 
     ``region``, when given, names the certified region and its mass in place of
     the hull argument of :func:`region_of` (a coverage design knows its box).
+    ``resolve`` solves a Monte-Carlo design on other samples, to count its support
+    constraints (else ``no_support`` says why they are not counted).
     """
     att, alpha, method = solved.attempt, solved.alpha, problem.method
     notes = list(problem.notes) + list(solved.notes)
@@ -422,9 +441,12 @@ def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: in
     verification['lmi'] = solved.lmi
     verification['objective'] = solved.objective if solved.lmi is Lmi.COST else None
     verification['trace_p'] = float(np.trace(P))
+    scenario = None
     if method is Method.MC:
         verification['scenario_beta'] = scenario_beta
         verification['scenario_decision_variables'] = zeta
+        support = support_constraints(problem, solved, resolve) if resolve else None
+        scenario = scenario_bounds(zeta, samples, scenario_beta, support, no_support)
     if notes:
         verification['warnings'] = notes
 
@@ -441,5 +463,5 @@ def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: in
         K=K, P=P, Y=Y, W=W, trace_y=float(np.trace(Y)), p_norm=float(np.linalg.norm(P, 2)),
         alpha=cert_alpha, status=Status.OPTIMAL, reason=reason, verification=verification,
         worst_case_gap=gap, certified_region=region, certified_mass=mass,
-        scenario_epsilon=eps, points=None if problem.points is None else problem.points.g,
-        **base)
+        scenario_epsilon=eps, scenario=scenario,
+        points=None if problem.points is None else problem.points.g, **base)

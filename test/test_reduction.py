@@ -7,7 +7,8 @@ from truth import references
 
 from pc_robust_ros.core import synthesize
 from pc_robust_ros.core.problem import sample_parameters
-from pc_robust_ros.core.region import hull_vertices, scenario_epsilon
+from pc_robust_ros.core.region import hull_vertices
+from pc_robust_ros.core.scenario import scenario_epsilon
 
 
 @pytest.mark.parametrize(('method', 'kw'), [('pc', {'order': 5}), ('pc', {'order': 20}),

@@ -136,12 +136,23 @@ def print_result(r: SynthesisResult, model: Any, what: str) -> None:
         mass = '' if r.certified_mass is None else f', probability {r.certified_mass:.6g}'
         print(f'  certified     {where}{cr.get("description")}{mass} '
               f'({cr.get("mass_method")})')
-    if r.scenario_epsilon is not None:
+    if r.scenario is not None:
+        sc = r.scenario
+        print(f'  scenario      P(a new plant violates the LMI) <= {sc["a_priori_epsilon"]:.4g} '
+              f'with confidence 1 - {sc["beta"]:g}: a priori (Campi & Garatti 2008, '
+              f'{sc["decision_variables"]} decision variables)')
+        if sc['a_posteriori_epsilon'] is not None:
+            print(f'                <= {sc["a_posteriori_epsilon"]:.4g} a posteriori from '
+                  f'{sc["support_constraints"]} support constraints (wait and judge, Campi & '
+                  f'Garatti 2018; {sc["support_method"]})')
+        else:
+            print(f'                a posteriori: {sc["a_posteriori"]}')
+    elif r.scenario_epsilon is not None:
         beta = v.get('scenario_beta')
         conf = f'1 - {beta:g}' if beta is not None else '1 - beta'
         print(f'  scenario      P(a new plant violates the LMI) <= {r.scenario_epsilon:.4g} '
-              f'with confidence {conf} (Calafiore-Campi, {v.get("scenario_decision_variables")}'
-              ' decision variables)')
+              f'with confidence {conf} (a priori, Campi & Garatti 2008, '
+              f'{v.get("scenario_decision_variables")} decision variables)')
     if r.worst_case_gap is None and str(v.get('worst_case_reference', '')).startswith('not'):
         print(f'  worst case    {v["worst_case_reference"]}')
     if r.worst_case_gap is not None:

@@ -53,7 +53,7 @@ CSV_COLUMNS = (
     'certified_mass',    # probability of the set where the certificate holds exactly
     'certified_bounds',  # that set's bounding box in Δ, JSON [[lo, hi], ...]
     'worst_case_gap',    # (tr Y* - tr Y*_worst case) / tr Y*_worst case
-    'scenario_epsilon',  # Calafiore-Campi violation bound (mc only)
+    'scenario_epsilon',  # a-priori violation bound, Campi & Garatti 2008 (mc only)
     'max_real_eig',      # max Re eig(A(Δ) + B(Δ)K) on the verification set
     'robustly_stable',   # true when that is < 0 everywhere on the set
     'solver',            # the solver that answered, with any fallback
@@ -179,7 +179,9 @@ def solve_one(model: UncertainModel, spec: SolveSpec) -> dict[str, Any]:
     row.update(method=spec.method, order=spec.order, samples=spec.samples, repeat=spec.repeat,
                seed=spec.seed, reduce=spec.reduce, model_hash=model.hash,
                worker=f'{socket.gethostname()}:{os.getpid()}')
-    kwargs: dict[str, Any] = {'reduce': spec.reduce, 'objective': Objective.TRACE_Y}
+    # The figure needs the a-priori scenario bound only: no re-solves for support constraints.
+    kwargs: dict[str, Any] = {'reduce': spec.reduce, 'objective': Objective.TRACE_Y,
+                              'scenario_support': False}
     if spec.method == Method.PC:
         kwargs['order'] = spec.order
     elif spec.method == Method.MC:

@@ -1,0 +1,235 @@
+"""Scenario bounds for Monte-Carlo designs: before the solve, and after it.
+
+A Monte-Carlo design is a scenario program: one convex constraint (the LMI) per
+sampled plant, N of them, in ζ decision variables (Y and W: ζ = n(n+1)/2 + mn).
+Its solution violates the LMI of a new plant with some probability V; scenario
+theory bounds V with confidence 1 - β.
+
+**A priori** (Campi & Garatti 2008, "The exact feasibility of randomized solutions
+of uncertain convex programs"): a convex scenario program has at most ζ support
+constraints, and then P^N{V > ε} <= Σ_{i<ζ} C(N, i) ε^i (1 - ε)^(N-i), the
+binomial tail P(Bin(N, ε) <= ζ - 1). The bound ε is the root of
+``binom.cdf(ζ - 1, N, ε) = β``; it depends on ζ, N and β only.
+
+**A posteriori, "wait and judge"** (Campi & Garatti 2018, "Wait-and-judge scenario
+optimization"): with s* the number of support constraints the solve actually has,
+P^N{V > ε(s*)} <= β, where ε(ζ) = 1 and, for k < ζ, ε(k) = 1 - t(k) with t(k)
+the one root in (0, 1) of
+
+    β/(N + 1) Σ_{m=k}^{N} C(m, k) t^(m-k) - C(N, k) t^(N-k) = 0.
+
+The sum is a negative-binomial probability in disguise. The chance that the
+(k+1)-th success of trials with success probability ε = 1 - t comes at trial
+m + 1 is C(m, k) ε^(k+1) t^(m-k); summed over m = k..N it is the chance of at
+least k + 1 successes in N + 1 trials. So Σ_{m=k}^{N} C(m, k) t^(m-k) =
+P(Bin(N+1, ε) >= k+1) / ε^(k+1), and since (N + 1) C(N, k) = (k + 1) C(N+1, k+1),
+the equation reads
+
+    β P(Bin(N+1, ε) >= k+1) = (k + 1) P(Bin(N+1, ε) = k+1),
+
+which is solved here in logarithms (``binom.logsf``, ``binom.logpmf``), stable
+for N up to millions. Its left side over its right grows from β/(k + 1) < 1 at
+ε → 0 to infinity at ε → 1.
+
+**Counting support constraints.** A sample is a support constraint when removing
+it changes the solution. Only the vertices of the samples' hull can be one (the
+LMI at the others is implied, docs/numerics.md §7), and only those whose block is
+active (a nonzero dual multiplier): the count re-solves the design without each
+such candidate, over the hull of the remaining samples, and counts those whose
+removal raises the optimum by more than :data:`SUPPORT_RTOL`. Beyond
+:data:`SUPPORT_MAX` candidates it counts every active vertex, an upper bound, for
+which the bound still holds since ε(k) grows with k.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq
+from scipy.stats import binom
+
+from .problem import Problem
+from .region import reduce_points
+from .theorems import Solved
+
+__all__ = ['scenario_epsilon', 'wait_and_judge_epsilon', 'support_constraints',
+           'scenario_bounds', 'SupportCount', 'SUPPORT_RTOL', 'SUPPORT_MAX']
+
+#: A removed sample is a support constraint when the optimum rises by more than this
+#: (relative); the solvers answer to about 1e-8 (docs/numerics.md §3).
+SUPPORT_RTOL = 1e-6
+#: Candidates re-solved at most; beyond, every active hull vertex is counted.
+SUPPORT_MAX = 64
+
+
+def _check_beta(beta: float) -> None:
+    if not 0 < beta < 1:
+        raise ValueError(f'scenario_beta must be in (0, 1), got {beta}')
+
+
+def scenario_epsilon(zeta: int, samples: int, beta: float) -> float:
+    """Return the a-priori violation bound of a convex scenario program (Campi & Garatti 2008).
+
+    The smallest ε with ``P(Bin(samples, ε) <= zeta - 1) <= beta``: with confidence
+    1 - beta, the solution violates the constraint of a new scenario with
+    probability at most ε.
+
+    Returns
+    -------
+    float
+        ε in (0, 1]; 1.0 when ``samples <= zeta`` (no guarantee).
+    """
+    _check_beta(beta)
+    if samples <= zeta:
+        return 1.0
+    f = lambda eps: float(binom.cdf(zeta - 1, samples, eps)) - beta  # noqa: E731
+    return float(brentq(f, 1e-15, 1.0 - 1e-15, xtol=1e-14, rtol=1e-12))
+
+
+def wait_and_judge_epsilon(support: int, zeta: int, samples: int, beta: float) -> float:
+    """Return the a-posteriori bound ε(k) for k support constraints (Campi & Garatti 2018).
+
+    Parameters
+    ----------
+    support
+        k, the number of support constraints the solution has.
+    zeta
+        The number of decision variables (ε(k) = 1 for k >= zeta).
+    samples
+        N, the number of scenarios.
+    beta
+        The confidence parameter: the bound holds with probability >= 1 - beta.
+
+    Returns
+    -------
+    float
+        ε(k) in (0, 1], the root of β P(Bin(N+1, ε) >= k+1) = (k+1) P(Bin(N+1, ε) = k+1)
+        (module docstring).
+    """
+    _check_beta(beta)
+    k, N = int(support), int(samples)
+    if k < 0:
+        raise ValueError(f'support must be >= 0, got {support}')
+    if k >= zeta or k >= N:
+        return 1.0
+    log_lhs0 = math.log(beta) - math.log(k + 1)
+
+    def f(eps: float) -> float:
+        return log_lhs0 + float(binom.logsf(k, N + 1, eps)) - float(
+            binom.logpmf(k + 1, N + 1, eps))
+
+    lo, hi = 1e-300, 1.0 - 1e-16
+    if f(hi) <= 0:
+        return 1.0
+    # Bracket in log ε first: the root can be far below 1 / N for tiny β.
+    return float(brentq(f, max(lo, _lower_bracket(f)), hi, xtol=1e-300, rtol=1e-13,
+                        maxiter=500))
+
+
+def _lower_bracket(f: Any) -> float:
+    eps = 0.5
+    while f(eps) > 0 and eps > 1e-300:
+        eps *= 1e-3
+    return eps
+
+
+@dataclass(frozen=True)
+class SupportCount:
+    """The support constraints of a scenario solution.
+
+    Attributes
+    ----------
+    count
+        The number found (an upper bound when ``exact`` is False).
+    candidates
+        Active hull vertices examined.
+    exact
+        Whether each candidate was re-solved without.
+    how
+        One line for the report.
+    """
+
+    count: int
+    candidates: int
+    exact: bool
+    how: str
+
+
+def _sample_indices(problem: Problem) -> list[int]:
+    """Return, for each imposed point (a hull vertex), its index among all samples."""
+    assert problem.points is not None and problem.all_points is not None
+    g_all = problem.all_points.g
+    out = []
+    for row in problem.points.g:
+        hits = np.flatnonzero(np.all(g_all == row, axis=1))
+        out.append(int(hits[0]))
+    return out
+
+
+def support_constraints(problem: Problem, solved: Solved,
+                        resolve: Callable[[Problem], Solved]) -> SupportCount:
+    """Count the support constraints of a block-wise scenario solution (module docstring).
+
+    ``resolve`` solves the same design on other points (the caller knows how).
+    """
+    att = solved.attempt
+    pts = problem.points
+    assert pts is not None and problem.all_points is not None and att.outcome.x is not None
+    idx = _sample_indices(problem)
+    z = att.outcome.z
+    block = att.program.sdp.groups[0]
+    if z is not None and z[0].shape[0] == pts.count:
+        weight = np.trace(z[0], axis1=1, axis2=2)
+        active = [j for j in range(pts.count) if weight[j] > 1e-9 * max(weight.max(), 1e-300)]
+        why = 'active hull vertices (nonzero dual)'
+    else:
+        lam = np.linalg.eigvalsh(block.value(att.outcome.x)).max(axis=1)
+        scale = max(float(np.abs(lam).max()), 1e-300)
+        active = [j for j in range(pts.count) if lam[j] >= -1e-6 * scale]
+        why = 'hull vertices whose block is active (no duals from the solver)'
+    if len(active) > SUPPORT_MAX:
+        return SupportCount(len(active), len(active), False,
+                            f'{len(active)} {why}, more than {SUPPORT_MAX} to re-solve: '
+                            'counted all (an upper bound)')
+    value = -float(att.outcome.objective)
+    count = 0
+    keep = np.ones(problem.all_points.count, dtype=bool)
+    for j in active:
+        keep[:] = True
+        keep[idx[j]] = False
+        rest = problem.all_points.take(np.flatnonzero(keep))
+        reduced, info = reduce_points(rest)
+        without = replace(problem, points=reduced, all_points=rest, reduction=info)
+        again = resolve(without)
+        if not again.attempt.ok:
+            count += 1  # without it the design changes status: it supports the solution
+            continue
+        if -float(again.attempt.outcome.objective) > value + SUPPORT_RTOL * abs(value):
+            count += 1
+    return SupportCount(count, len(active), True,
+                        f're-solved without each of the {len(active)} {why}; {count} changed '
+                        f'the optimum by more than {SUPPORT_RTOL:g} (relative)')
+
+
+def scenario_bounds(zeta: int, samples: int, beta: float, support: SupportCount | None,
+                    why_not: str = '') -> dict[str, Any]:
+    """Return both scenario bounds of a Monte-Carlo design, for its report."""
+    out: dict[str, Any] = {
+        'beta': beta, 'samples': samples, 'decision_variables': zeta,
+        'a_priori_epsilon': scenario_epsilon(zeta, samples, beta),
+        'a_priori': 'Campi & Garatti 2008: P(Bin(N, eps) <= zeta - 1) = beta',
+    }
+    if support is None:
+        out.update(support_constraints=None, a_posteriori_epsilon=None,
+                   a_posteriori=f'not computed: {why_not}')
+        return out
+    out.update(support_constraints=support.count, support_candidates=support.candidates,
+               support_count_exact=support.exact, support_method=support.how,
+               a_posteriori_epsilon=wait_and_judge_epsilon(support.count, zeta, samples, beta),
+               a_posteriori='Campi & Garatti 2018 (wait and judge), from the support '
+                            'constraints found')
+    return out
