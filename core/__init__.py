@@ -9,17 +9,24 @@ mcap or dask (a test checks it). The main entry points:
 - :func:`ems_decay_rate` (:func:`analyze`): Theorem 1 for a given gain;
 - :func:`pc_dlqr`, :func:`mc_dlqr`, :func:`worst_case_dlqr`, :func:`ems_decay_factor`:
   the same in discrete time, for a controller sampled every T seconds;
-- :func:`synthesize`: the general entry point (Theorems 2 and 3, every option);
+- :func:`coverage_lqr`, :func:`coverage_dlqr`: the best gain certified on a box of
+  given probability; :func:`certify`: the largest boxes a given gain is certified on;
+- :func:`synthesize`: the general entry point (Theorems 2 and 3, every option), and
+  :func:`design`, which also takes a coverage;
 - :func:`generate_expansion` and :func:`galerkin`: PC bases and projections.
 
 Model files (ROS parameter YAML) are read by :func:`pc_robust_ros.params.load_model`.
 """
 
+from .certify import Certification, certify
 from .decay import analyze
 from .densities import Beta, Density, Gamma, Normal, Tabulated, TruncatedNormal, Uniform
+from .design import design
 from .errors import ModelError, PcRobustError, SynthesisError
 from .galerkin import GalerkinModel, galerkin
 from .lqr import (
+    coverage_dlqr,
+    coverage_lqr,
     ems_decay_factor,
     ems_decay_rate,
     mc_dlqr,
@@ -44,4 +51,5 @@ __all__ = [
     'SynthesisResult', 'analyze', 'synthesize',
     'pc_lqr', 'mc_lqr', 'worst_case_lqr', 'ems_decay_rate',
     'pc_dlqr', 'mc_dlqr', 'worst_case_dlqr', 'ems_decay_factor',
+    'coverage_lqr', 'coverage_dlqr', 'certify', 'Certification', 'design',
 ]

@@ -80,7 +80,9 @@ def certificate_samples(coverage: float, confidence: float) -> int:
     which reaches c for n >= ln(1 - confidence) / ln(c); three times that leaves room for
     a few violations. At least :data:`CERTIFICATE_SAMPLES`, at most :data:`SAMPLES_MAX`.
     """
-    need = 3.0 * math.log(1.0 - confidence) / math.log(coverage) if coverage < 1 else math.inf
+    if coverage >= 1:
+        return SAMPLES_MAX
+    need = 3.0 * math.log(1.0 - confidence) / math.log(coverage)
     return int(min(SAMPLES_MAX, max(CERTIFICATE_SAMPLES, math.ceil(need))))
 
 

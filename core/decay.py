@@ -44,9 +44,28 @@ from .synthesis import (
 from .theorems import BISECTION_RTOL
 from .verify import stability_measure, verify_gain
 
-__all__ = ['analyze']
+__all__ = ['analyze', 'gain_coordinates']
 
 FloatArray = NDArray[np.float64]
+
+
+def gain_coordinates(model: UncertainModel, K: FloatArray) -> FloatArray:
+    """Return L with Lᵀ P_K L = I, P_K the nominal closed loop's Lyapunov (cost) matrix.
+
+    Certificates of a given gain are posed in z = L^-1 x, where the mean plant's
+    closed loop has the certificate I (identity when that closed loop is unstable).
+    """
+    n, discrete = model.n, model.discrete
+    A0, B0 = model.nominal()
+    Acl0 = A0 + B0 @ K
+    QK = model.Q + K.T @ model.R @ K + 1e-9 * np.eye(n)
+    if stability_measure(Acl0[None], discrete)[0] < (1.0 if discrete else 0.0):
+        Pk = (sla.solve_discrete_lyapunov(Acl0.T, QK) if discrete else
+              sla.solve_continuous_lyapunov(Acl0.T, -QK))
+        Pk = 0.5 * (Pk + Pk.T)
+        if np.linalg.eigvalsh(Pk).min() > 0:
+            return msqrt(Pk, -0.5)
+    return np.eye(n)
 
 
 def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5,
@@ -97,17 +116,7 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
         Acl = galerkin_closed_loop(problem.gal, K)[None]
     discrete = model.discrete
     eig_max = float(stability_measure(Acl, discrete).max())
-    # Coordinates from the nominal closed loop's Lyapunov function.
-    A0, B0 = model.nominal()
-    Acl0 = A0 + B0 @ K
-    L = np.eye(n)
-    QK = model.Q + K.T @ model.R @ K + 1e-9 * np.eye(n)
-    if stability_measure(Acl0[None], discrete)[0] < (1.0 if discrete else 0.0):
-        Pk = (sla.solve_discrete_lyapunov(Acl0.T, QK) if discrete else
-              sla.solve_continuous_lyapunov(Acl0.T, -QK))
-        Pk = 0.5 * (Pk + Pk.T)
-        if np.linalg.eigvalsh(Pk).min() > 0:
-            L = msqrt(Pk, -0.5)
+    L = gain_coordinates(model, K)
     Li = np.linalg.inv(L)
     big = Acl.shape[-1]
     Lb = np.kron(np.eye(big // n), L)
