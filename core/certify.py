@@ -352,7 +352,7 @@ def _box_certificate(model: UncertainModel, K: FloatArray, lmi: str, requirement
     bounds = bounds_list(best.lo, best.hi)
     if kind is not Certificate.SAMPLE:
         return BoxCertificate(lmi, requirement, kind.value, bounds, best.mass,
-                              f'exact (product of the cdf differences); {how}', P,
+                              f'exact, the product of the cdf differences; {how}', P,
                               best.value if lmi == 'decay' else -best.value, solves=solves)
     # Enough plants to show the box's own mass, up to 0.999.
     n = certificate_samples(min(max(best.mass, 0.5), 0.999), confidence)

@@ -361,13 +361,13 @@ def _box_region(model: UncertainModel, kind: Certificate, e: BoxEval, c: float, 
     if kind is Certificate.VERTICES:
         return ({'kind': label, 'description': f'the {label} whose vertices the LMI is imposed '
                  'at (the LMI is affine in Δ, so it holds on the whole box)', 'bounds': bounds,
-                 'mass_method': 'exact (product of the cdf differences)'}, e.mass,
+                 'mass_method': 'exact, the product of the cdf differences'}, e.mass,
                 e.mass >= c)
     if kind is Certificate.HULL:
         return ({'kind': label, 'description': f'the {label}: the LMI holds on a polytope in '
                  'the coefficients that contains their values over it (a grid widened by '
                  'the interpolation error bound of each cell)', 'bounds': bounds,
-                 'mass_method': 'exact (product of the cdf differences; the certified set is '
+                 'mass_method': 'exact, the product of the cdf differences (the certified set is '
                                 'larger)'}, e.mass, e.mass >= c)
     solved = _design(e)[1]
     att = solved.attempt

@@ -56,7 +56,7 @@ from .problem import Problem
 from .region import reduce_points
 from .theorems import Solved
 
-__all__ = ['scenario_epsilon', 'wait_and_judge_epsilon', 'support_constraints',
+__all__ = ['scenario_epsilon', 'wait_and_judge_epsilon', 'samples_for', 'support_constraints',
            'scenario_bounds', 'SupportCount', 'SUPPORT_RTOL', 'SUPPORT_MAX']
 
 #: A removed sample is a support constraint when the optimum rises by more than this
@@ -135,6 +135,37 @@ def _lower_bracket(f: Any) -> float:
     while f(eps) > 0 and eps > 1e-300:
         eps *= 1e-3
     return eps
+
+
+def samples_for(epsilon: float, zeta: int, beta: float, support: int | None = None,
+                limit: int = 100_000_000) -> int:
+    """Return the least N whose scenario bound is at most ``epsilon``.
+
+    A priori (``support`` None): :func:`scenario_epsilon`; a posteriori for a solution
+    with ``support`` support constraints: :func:`wait_and_judge_epsilon`. Both fall
+    as N grows, so N is found by doubling and bisection.
+
+    Raises
+    ------
+    ValueError
+        When ``epsilon`` is not in (0, 1), or no N up to ``limit`` reaches it.
+    """
+    if not 0 < epsilon < 1:
+        raise ValueError(f'epsilon must be in (0, 1), got {epsilon!r}')
+
+    def bound(n: int) -> float:
+        return (scenario_epsilon(zeta, n, beta) if support is None else
+                wait_and_judge_epsilon(support, zeta, n, beta))
+
+    lo, hi = max(zeta if support is None else support, 1), max(2 * zeta, 2)
+    while bound(hi) > epsilon:
+        lo, hi = hi, 2 * hi
+        if hi > limit:
+            raise ValueError(f'no sample size up to {limit} gives epsilon {epsilon:g}')
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if bound(mid) > epsilon else (lo, mid)
+    return hi
 
 
 @dataclass(frozen=True)

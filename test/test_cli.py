@@ -92,7 +92,7 @@ def test_a_resource_failure_is_one_line_and_exit_2(monkeypatch, capsys):
     def out_of_memory(*args, **kwargs):
         raise MemoryError('Unable to allocate 15.8 GiB for an array with shape (200000, 10624)')
 
-    monkeypatch.setattr(design, 'synthesize', out_of_memory)
+    monkeypatch.setattr(design, 'design', out_of_memory)
     assert cli.main(['synthesize', '--order', '2']) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ['pc-robust synthesize: error: out of memory: Unable to allocate 15.8 GiB '

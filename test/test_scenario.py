@@ -94,3 +94,16 @@ def test_the_count_can_be_skipped(f16):
     assert r.scenario['support_constraints'] is None
     assert r.scenario['a_posteriori'] == 'not computed: scenario_support is false'
     assert np.isfinite(r.scenario['a_priori_epsilon'])
+
+
+@pytest.mark.parametrize('support', [None, 0, 2, 10])
+def test_samples_for_is_the_least_size_that_reaches_epsilon(support):
+    from pc_robust_ros.core.scenario import samples_for
+
+    def bound(n):
+        return (scenario_epsilon(25, n, 1e-6) if support is None else
+                wait_and_judge_epsilon(support, 25, n, 1e-6))
+
+    for eps in (0.3, 0.05, 1e-3):
+        n = samples_for(eps, 25, 1e-6, support)
+        assert bound(n) <= eps < bound(n - 1)

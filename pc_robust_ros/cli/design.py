@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from pc_robust_ros.core import Method, SynthesisError, SynthesisResult, analyze, synthesize
+from pc_robust_ros.core import Method, SynthesisError, SynthesisResult, analyze, design
 from pc_robust_ros.params import (
     SYNTHESIS_SETTINGS,
     design_arguments,
@@ -30,6 +30,7 @@ _SYNTH_FLAGS = {
     'cost_bound': 'cost_bound', 'formulation': 'formulation', 'reduce': 'reduce',
     'scenario_beta': 'scenario_beta', 'solver': 'solver',
     'worst_case_reference': 'worst_case_reference', 'sample_time': 'sample_time',
+    'coverage': 'coverage', 'confidence': 'confidence',
 }
 
 
@@ -51,6 +52,9 @@ def _design_args(p: argparse.ArgumentParser, theorem: bool = True) -> None:
     p.add_argument('--sample-time', type=float, metavar='T',
                    help=tab['sample_time'].description)
     if theorem:
+        p.add_argument('--coverage', type=float, metavar='C', help=tab['coverage'].description)
+        p.add_argument('--confidence', type=float, metavar='P',
+                       help=tab['confidence'].description)
         p.add_argument('--no-worst-case-reference', dest='worst_case_reference',
                        action='store_const', const=False, default=None,
                        help='skip the worst-case design solved for comparison')
@@ -136,6 +140,8 @@ def print_result(r: SynthesisResult, model: Any, what: str) -> None:
         mass = '' if r.certified_mass is None else f', probability {r.certified_mass:.6g}'
         print(f'  certified     {where}{cr.get("description")}{mass} '
               f'({cr.get("mass_method")})')
+    if r.coverage is not None:
+        _print_coverage(r.coverage, r)
     if r.scenario is not None:
         sc = r.scenario
         print(f'  scenario      P(a new plant violates the LMI) <= {sc["a_priori_epsilon"]:.4g} '
@@ -176,11 +182,48 @@ def print_result(r: SynthesisResult, model: Any, what: str) -> None:
     print(f'  solve         {r.solve_time_s * 1e3:.1f} ms, {r.n_variables} variables')
 
 
+def _print_coverage(cov: dict[str, Any], r: SynthesisResult) -> None:
+    """Print what a coverage design found: the request, the box's faces, the comparisons."""
+    objective = 'tr Y' if cov.get('objective') == 'trace_y' else '-tr P'
+    met = 'met' if cov.get('met') else 'NOT met'
+    mass = r.certified_mass
+    got = '' if mass is None else f'certified mass {mass:.6g}'
+    if cov.get('mass_lower_bound') is not None:
+        got += f' (>= {cov["mass_lower_bound"]:.6g} at {cov["confidence"]:g} confidence)'
+    print(f'  coverage      asked {cov["requested"]:g}: {got}, {met}; certificate '
+          f'{cov["certificate"]} ({cov.get("mass_method")})')
+    if 'solves' in cov:
+        print(f'  box search    {cov.get("search")}, {cov["solves"]} solves'
+              + (f', {cov["box_growths"]} box growths' if cov.get('box_growths') else ''))
+    for f in cov.get('face_costs', []):
+        end = ' (end of the support)' if f['at_support_end'] else ''
+        print(f'    face {f["parameter"]} {f["face"]:5s} at {f["position"]: .6g}{end}: tail '
+              f'{f["tail_mass"]:.4g}, d {objective}/d tail = {f["d_objective_d_tail"]:.6g}')
+    central = cov.get('central_box')
+    if central:
+        where = ' x '.join(f'[{lo:.6g}, {hi:.6g}]' for lo, hi in central['bounds'])
+        print(f'  compared      central box {where} (mass {central["mass"]:.6g}): '
+              f'tr Y {central["trace_y"]:.6f}, tr P {central["trace_p"]:.6g}')
+    pc = cov.get('pc')
+    if pc:
+        if pc.get('trace_y') is not None:
+            print(f'                PC order {pc["order"]} (Gauss-node box mass '
+                  f'{pc["node_box_mass"]:.6g}, the least order with >= {cov["requested"]:g}): '
+                  f'tr Y {pc["trace_y"]:.6f}, tr P {pc["trace_p"]:.6g}')
+        else:
+            print(f'                PC: {pc.get("reason")}')
+    wc = cov.get('worst_case')
+    if wc:
+        print('                worst case: ' + (
+            f'tr Y {wc["trace_y"]:.6f}, tr P {wc["trace_p"]:.6g}' if 'trace_y' in wc
+            else wc.get('reason', '')))
+
+
 def run_synthesize(args: argparse.Namespace) -> int:
     """Design an EMS-stabilising gain (Theorem 3 by default) and verify it."""
     model, settings, read = _settings(args)
     try:
-        r = synthesize(model, settings['method'], **design_arguments(settings))
+        r = design(model, settings['method'], **design_arguments(settings))
     except SynthesisError as exc:
         raise UsageError(str(exc)) from None
     if args.json:
@@ -191,6 +234,9 @@ def run_synthesize(args: argparse.Namespace) -> int:
         if r.method == Method.PC_LOWER_BOUND:
             head = (f'{read.names} (model {model.hash}): method {settings["method"]}, max tr '
                     'of a full P̄ on the Galerkin system, K fitted')
+        elif r.method == Method.COVERAGE:
+            head = (f'{read.names} (model {model.hash}): coverage {settings["coverage"]:g}, '
+                    f'theorem 3, objective {solved}')
         else:
             head = (f'{read.names} (model {model.hash}): method {settings["method"]}, '
                     f'theorem {settings["theorem"]}, objective {solved}')

@@ -15,7 +15,7 @@ from types import ModuleType
 from pc_robust_ros import __version__
 from pc_robust_ros.core import PcRobustError
 
-from . import compare, demo, design, figure, model, reindex, replay
+from . import certify, compare, demo, design, figure, model, reindex, replay, tradeoff
 from .common import EXIT_BAD_INPUT, Parser
 
 __all__ = ['main', 'build_parser']
@@ -49,6 +49,16 @@ def build_parser() -> argparse.ArgumentParser:
                        description=design.run_analyze.__doc__)
     design.add_analyze_arguments(p)
     p.set_defaults(func=design.run_analyze)
+
+    p = sub.add_parser('certify', help='the largest boxes a given gain is certified on',
+                       description=certify.run.__doc__)
+    certify.add_arguments(p)
+    p.set_defaults(func=certify.run)
+
+    p = sub.add_parser('tradeoff', help='the cost-risk curve: the best certified cost for '
+                       'each probability of violation', description=_first_line(tradeoff))
+    tradeoff.add_arguments(p)
+    p.set_defaults(func=tradeoff.run)
 
     p = sub.add_parser('figure', help="reproduce the paper's figure: PC against Monte Carlo",
                        description="Reproduce the seed paper's figure: ||P*|| and tr Y* against "

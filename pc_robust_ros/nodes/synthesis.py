@@ -10,7 +10,8 @@ Interface
 - topic ``~/gain`` (std_msgs/Float64MultiArray, latched): K, dims ``rows``/``cols``;
 - topic ``~/report`` (std_msgs/String, latched): the JSON result, the parameters
   used and the model hash;
-- ``/diagnostics``: last status, solve time, verification margin.
+- ``/diagnostics``: last status, solve time, verification margin, the coverage asked
+  for, the certified mass and how it was obtained, the scenario bounds.
 
 The solve runs in a separate worker process, so the executor keeps serving
 parameters, topics and diagnostics during it, and a solver crash cannot take
@@ -46,11 +47,11 @@ __all__ = ['SynthesisNode', 'main', 'solve_job']
 
 def solve_job(model_params: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any]:
     """Run one synthesis (in the worker process); return the result as JSON values."""
-    from pc_robust_ros.core import SynthesisError, synthesize
+    from pc_robust_ros.core import SynthesisError, design
 
     model = model_from_parameters(model_params)
     try:
-        r = synthesize(model, settings['method'], **design_arguments(settings))
+        r = design(model, settings['method'], **design_arguments(settings))
     except (SynthesisError, ValueError) as exc:
         return {'status': Status.ERROR.value, 'reason': str(exc), 'K': None}
     except MemoryError as exc:
@@ -214,7 +215,13 @@ class SynthesisNode(Node):
                 'max_real_eig': mre, 'max_spectral_radius': rad,
                 'trace_y': last.get('trace_y'),
                 'p_norm': last.get('p_norm'), 'certified_mass': last.get('certified_mass'),
+                'certified_mass_method': (last.get('certified_region') or {}).get(
+                    'mass_method'),
+                'coverage': (last.get('coverage') or {}).get('requested', 0.0),
+                'coverage_met': (last.get('coverage') or {}).get('met'),
                 'scenario_epsilon': last.get('scenario_epsilon'),
+                'scenario_epsilon_a_posteriori': (last.get('scenario') or {}).get(
+                    'a_posteriori_epsilon'),
                 'method': last.get('method'), 'model_hash': last.get('model_hash'),
                 'reason': last.get('reason') or '',
             })

@@ -15,6 +15,7 @@ from typing import Any
 
 from pc_robust_ros.core.names import Formulation, Method, Objective, Truncation
 from pc_robust_ros.core.solvers import check_solver
+from pc_robust_ros.core.verify import CONFIDENCE
 
 from .ros_yaml import parse_ros_scalar
 
@@ -165,6 +166,14 @@ SYNTHESIS_SETTINGS: tuple[Setting, ...] = (
     Setting('solver', 'string', 'auto',
             'conic solver: auto (Clarabel, then cvxopt), clarabel, cvxopt, or cvxpy:NAME (the '
             'same LMI through cvxpy, e.g. cvxpy:SCS, cvxpy:MOSEK)', validate=check_solver),
+    Setting('coverage', 'double', 0.0,
+            'coverage-driven design: 0 (off), or c in (0, 1]: the best gain whose certificate '
+            'covers a box of probability >= c, whatever PC order that needs (method pc); '
+            '1 is the worst case', low=0.0, high=1.0),
+    Setting('confidence', 'double', CONFIDENCE,
+            'confidence of the Clopper-Pearson bound when a coverage certificate is sampled '
+            '(dependence that is not polynomial, every zero-order hold)', low=0.5,
+            high=0.999999),
     Setting('worst_case_reference', 'bool', True,
             'also solve the worst-case design, to report how much less conservative this one '
             'is (needs bounded support; costs one more solve)'),
