@@ -245,8 +245,12 @@ def _one_line(result: dict[str, Any]) -> str:
     status = result.get('status')
     if status == Status.OPTIMAL and result.get('trace_y') is not None:
         T = result.get('sample_time') or 0
+        cov = result.get('coverage') or {}
+        mass = result.get('certified_mass')
         return (f'{status}: tr Y = {result["trace_y"]:.6f}, ||P|| = {result["p_norm"]:.2f}, '
                 + (f'sample time {T:g} s, ' if T else '')
+                + (f'coverage {cov["requested"]:g}: certified mass {mass:.6g} '
+                   f'({cov["certificate"]}), ' if cov and mass is not None else '')
                 + f'solve {1e3 * result["solve_time_s"]:.1f} ms ({result.get("solver")})')
     reason = str(result.get('reason') or '').splitlines()[0] if result.get('reason') else ''
     return f'{status}: {reason}'[:500]
