@@ -61,13 +61,7 @@ from .result import to_jsonable
 from .sdp import SDP, BlockGroup, sym_basis, sym_from_coords
 from .solvers import check_solver, solve_sdp
 from .synthesis import with_sample_time
-from .verify import (
-    CERTIFICATE_SEED,
-    CONFIDENCE,
-    chunk_size,
-    clopper_pearson_lower,
-    sampled_certificate,
-)
+from .verify import CERTIFICATE_SEED, CONFIDENCE, sampled_certificate
 
 __all__ = ['certify', 'Certification', 'BoxCertificate', 'CERTIFY_RTOL', 'EXCLUDED_FLOOR']
 
@@ -326,21 +320,6 @@ def _largest_box(model: UncertainModel, kind: Certificate, solve: BoxSolver,
     return good[1], solves, f'bisection on the excluded mass to {100 * CERTIFY_RTOL:g} %'
 
 
-def _cost_holds(model: UncertainModel, K: FloatArray, P: FloatArray, delta: FloatArray
-                ) -> NDArray[np.bool_]:
-    """Return where P proves the cost bound: the cost LMI ⪯ 0 (to 1e-9 of ‖P‖)."""
-    QK = model.Q + K.T @ model.R @ K
-    out = np.empty(delta.shape[0], dtype=bool)
-    step = chunk_size(4 * model.n * model.n)
-    tol = 1e-9 * float(np.linalg.norm(P, 2))
-    for i in range(0, delta.shape[0], step):
-        Acl = model.closed_loop(K, delta[i:i + step])
-        M = (Acl.transpose(0, 2, 1) @ P @ Acl - P + QK if model.discrete else
-             Acl.transpose(0, 2, 1) @ P + P @ Acl + QK)
-        out[i:i + step] = np.linalg.eigvalsh(0.5 * (M + M.transpose(0, 2, 1))).max(axis=1) <= tol
-    return out
-
-
 def _box_certificate(model: UncertainModel, K: FloatArray, lmi: str, requirement: str,
                      kind: Certificate, found: tuple[BoxEval | None, int, str],
                      alpha: float, confidence: float) -> BoxCertificate:
@@ -356,15 +335,10 @@ def _box_certificate(model: UncertainModel, K: FloatArray, lmi: str, requirement
                               best.value if lmi == 'decay' else -best.value, solves=solves)
     # Enough plants to show the box's own mass, up to 0.999.
     n = certificate_samples(min(max(best.mass, 0.5), 0.999), confidence)
-    if lmi == 'decay':
-        cert = sampled_certificate(model, P, K, alpha, samples=n, seed=CERTIFICATE_SEED,
-                                   confidence=confidence)
-        holds = cert.holds
-    else:
-        rng = np.random.default_rng(CERTIFICATE_SEED)
-        delta = np.column_stack([p.density.sample(rng, n) for p in model.parameters])
-        holds = int(_cost_holds(model, K, P, delta).sum())
-    lower = clopper_pearson_lower(holds, n, confidence)
+    cert = sampled_certificate(model, P, K, alpha if lmi == 'decay' else 0.0, samples=n,
+                               seed=CERTIFICATE_SEED, confidence=confidence,
+                               cost=lmi == 'cost')
+    holds, lower = cert.holds, cert.lower_bound
     return BoxCertificate(
         lmi, requirement, kind.value, bounds, holds / n,
         f'sample ({n} plants, seed {CERTIFICATE_SEED:#x}); >= {lower:.6g} at {confidence:g} '

@@ -18,7 +18,7 @@ more.
 When the certificate is sampled (non-polynomial dependence, every zero-order
 hold), the mass it covers is measured on a seeded sample of the density with a
 Clopper-Pearson lower bound at ``confidence``; while that bound is below c the
-box grows (its excluded mass halved, up to :data:`BOX_RETRIES` times).
+box grows (its excluded mass cut by half or more, up to :data:`BOX_RETRIES` times).
 
 The result carries, side by side, the central box of the same mass, the PC design
 of the least order whose Gauss-node box has at least that mass, and the worst
@@ -63,7 +63,7 @@ FloatArray = NDArray[np.float64]
 
 #: Most plants of the sampled certificate (a coverage beyond what they can show fails).
 SAMPLES_MAX = 2_000_000
-#: Times a sampled certificate's box grows (its excluded mass halved) to reach the coverage.
+#: Times a sampled certificate's box grows (its excluded mass cut) to reach the coverage.
 BOX_RETRIES = 5
 
 _POINTS_NOTE = {
@@ -313,9 +313,14 @@ def coverage_design(model: UncertainModel, coverage: float, *, confidence: float
         region, mass, met = _box_region(model, kind, best, c, conf)
         if met or kind is not Certificate.SAMPLE or retries >= BOX_RETRIES:
             break
-        # The sampled certificate covers less than asked: a larger box, the same shape.
+        # The sampled certificate covers less than asked: a larger box. Its excluded mass
+        # is cut by the factor the uncovered mass must shrink by, (1 - c) / (1 - bound),
+        # less 20 %; by half at least and by a tenth at most.
         retries += 1
-        margin = 0.5 * (1.0 - c - margin) + margin
+        excluded = 1.0 - c - margin
+        lower = region['mass_lower_bound']
+        shrink = min(0.5, max(0.1, 0.8 * (1.0 - c) / max(1.0 - lower, 1e-300)))
+        margin = 1.0 - c - shrink * excluded
     problem, solved = _design(best)
     result = finish(model, problem, solved, order=0, samples=0, seed=0, theorem=3,
                     scenario_beta=1e-6, verify=verify,
@@ -374,9 +379,11 @@ def _box_region(model: UncertainModel, kind: Certificate, e: BoxEval, c: float, 
     Y, W = att.scaling.unscale(att.Yz, att.Wz)
     P = np.linalg.inv(0.5 * (Y + Y.T))
     P = 0.5 * (P + P.T)
+    # The LMI the box's points carry (the cost bound with the decay rate), as for a
+    # vertex certificate: not the decay alone, which holds far beyond the box.
     cert = sampled_certificate(model, P, W @ P, solved.alpha,
                                samples=certificate_samples(c, conf), seed=CERTIFICATE_SEED,
-                               confidence=conf)
+                               confidence=conf, cost=True)
     region = cert.region('the dependence on Δ is not polynomial, so no hull of points is a '
                          f'proof; the LMI is imposed on a grid of the {label} {bounds}')
     region['bounds'] = bounds

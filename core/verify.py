@@ -25,7 +25,7 @@ __all__ = ['VerificationSet', 'verification_points', 'verification_set', 'max_re
            'lyapunov_solutions', 'stein_solutions', 'decay_rates', 'stability_measure',
            'expected_cost', 'verify_gain', 'SampledCertificate', 'sampled_certificate',
            'clopper_pearson_lower', 'GRID_POINTS', 'SAMPLE_POINTS', 'SAMPLE_SEED',
-           'CERTIFICATE_SAMPLES', 'CERTIFICATE_SEED', 'CONFIDENCE']
+           'CERTIFICATE_SAMPLES', 'CERTIFICATE_SEED', 'CONFIDENCE', 'cost_lmi_max']
 
 FloatArray = NDArray[np.float64]
 
@@ -296,6 +296,7 @@ class SampledCertificate:
     seed: int
     confidence: float
     discrete: bool = False
+    cost: bool = False
 
     @property
     def fraction(self) -> float:
@@ -307,13 +308,20 @@ class SampledCertificate:
         """Return the Clopper-Pearson lower bound on the certified mass."""
         return clopper_pearson_lower(self.holds, self.samples, self.confidence)
 
+    @property
+    def lmi(self) -> str:
+        """Return the inequality checked, in words."""
+        if self.cost:
+            return ('A_cl^T P A_cl - exp(-alpha T) P + Q + K^T R K ⪯ 0' if self.discrete else
+                    'A_cl^T P + P A_cl + alpha P + Q + K^T R K ⪯ 0')
+        return ('A_cl^T P A_cl ⪯ exp(-alpha T) P' if self.discrete else
+                'A_cl^T P + P A_cl + alpha P ⪯ 0')
+
     def region(self, why: str) -> dict[str, Any]:
         """Return the certified region's description (see ``SynthesisResult``)."""
         return {
             'kind': 'sample',
-            'description': f'{why}; the plants of a seeded sample on which '
-                           + ('A_cl^T P A_cl ⪯ exp(-alpha T) P' if self.discrete else
-                              'A_cl^T P + P A_cl + alpha P ⪯ 0') + ' holds',
+            'description': f'{why}; the plants of a seeded sample on which {self.lmi} holds',
             'mass_method': (f'sample ({self.samples} plants, seed {self.seed:#x}); '
                             f'>= {self.lower_bound:.6g} at {self.confidence:g} confidence '
                             '(Clopper-Pearson)'),
@@ -324,15 +332,34 @@ class SampledCertificate:
         }
 
 
+def cost_lmi_max(model: UncertainModel, P: FloatArray, K: FloatArray, alpha: float,
+                 Acl: FloatArray) -> FloatArray:
+    """Return λ_max of Theorem 3's LMI in P for each closed loop, relative to ‖P‖.
+
+    ``A_clᵀP + P A_cl + alpha P + Q + KᵀRK`` (discrete time: ``A_clᵀ P A_cl -
+    exp(-alpha T) P + Q + KᵀRK``): ⪯ 0 where P bounds the cost by xᵀPx and proves
+    the decay rate alpha.
+    """
+    QK = model.Q + K.T @ model.R @ K
+    if model.discrete:
+        M = Acl.transpose(0, 2, 1) @ P @ Acl - math.exp(-alpha * model.sample_time) * P + QK
+    else:
+        M = Acl.transpose(0, 2, 1) @ P + P @ Acl + alpha * P + QK
+    return np.linalg.eigvalsh(0.5 * (M + M.transpose(0, 2, 1))).max(axis=1) / \
+        float(np.linalg.norm(P, 2))
+
+
 def sampled_certificate(model: UncertainModel, P: FloatArray, K: FloatArray, alpha: float,
                         samples: int = CERTIFICATE_SAMPLES, seed: int = CERTIFICATE_SEED,
-                        confidence: float = CONFIDENCE) -> SampledCertificate:
+                        confidence: float = CONFIDENCE, cost: bool = False
+                        ) -> SampledCertificate:
     """Check a certificate P of a gain K on a seeded sample of plants, in chunks.
 
     The certificate holds at Δ when ``A_cl^T P + P A_cl + alpha P ⪯ 0`` with
     ``A_cl = A(Δ) + B(Δ) K``, i.e. when the decay rate it certifies there,
     ``-λ_max(P^-½ (A_cl^T P + P A_cl) P^-½)`` (:func:`decay_rates`, which also
-    covers discrete time), is at least ``alpha`` (to 1e-9).
+    covers discrete time), is at least ``alpha`` (to 1e-9). With ``cost``, when
+    Theorem 3's LMI holds there (:func:`cost_lmi_max` <= 1e-9): the cost bound too.
     """
     rng = np.random.default_rng(seed)
     delta = np.column_stack([p.density.sample(rng, samples) for p in model.parameters])
@@ -344,9 +371,12 @@ def sampled_certificate(model: UncertainModel, P: FloatArray, K: FloatArray, alp
     for i in range(0, samples, step):
         Acl = model.closed_loop(K, delta[i:i + step])
         rate = decay_rates(P, Acl, model.sample_time)
-        holds += int(np.sum(rate >= alpha - tol))
+        if cost:
+            holds += int(np.sum(cost_lmi_max(model, P, K, alpha, Acl) <= 1e-9))
+        else:
+            holds += int(np.sum(rate >= alpha - tol))
         # A positive certified rate proves the plant stable; the others need eigenvalues.
         proved = rate > 0
         stable += int(proved.sum()) + int(np.sum(
             stability_measure(Acl[~proved], model.discrete) < limit))
-    return SampledCertificate(holds, stable, samples, seed, confidence, model.discrete)
+    return SampledCertificate(holds, stable, samples, seed, confidence, model.discrete, cost)

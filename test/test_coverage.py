@@ -166,6 +166,15 @@ def test_a_held_model_is_certified_on_a_sample(f16):
     assert r.certified_region['kind'] == 'sample'
     assert cov['mass_lower_bound'] >= 0.99 and r.certified_region['confidence'] == 0.99
     assert r.verification['max_spectral_radius'] < 1
+    # The sample checks the LMI the box carries, the cost bound included: recheck it.
+    assert 'A_cl^T P A_cl - exp(-alpha T) P + Q + K^T R K' in r.certified_region['description']
+    from pc_robust_ros.core.verify import CERTIFICATE_SEED, cost_lmi_max
+    rng = np.random.default_rng(CERTIFICATE_SEED)
+    held = f16.held(0.1)
+    delta = held.parameters[0].density.sample(rng, r.certified_region['samples'])[:, None]
+    alpha = r.verification['decay_rate_requested']  # imposed; r.alpha is what P proves
+    lam = cost_lmi_max(held, r.P, r.K, alpha, held.closed_loop(r.K, delta))
+    assert np.mean(lam <= 1e-9) == pytest.approx(r.certified_mass, abs=1e-12)
 
 
 def test_two_parameters_shape_the_box(f16):
