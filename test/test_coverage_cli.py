@@ -28,10 +28,22 @@ def normal_yaml(tmp_path_factory, f16_yaml):
     return path
 
 
+def main(capsys, *args):
+    """Run pc-robust in this process (fast): return the exit code, stdout and stderr."""
+    from pc_robust_ros.cli.main import main as cli
+
+    try:
+        code = cli(list(args))
+    except SystemExit as exc:  # argparse: --help, usage errors
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
 @pytest.mark.parametrize('sub', ['certify', 'tradeoff'])
-def test_help(sub):
-    r = run(sub, '--help')
-    assert r.returncode == 0 and 'usage: pc-robust ' + sub in r.stdout
+def test_help(capsys, sub):
+    code, out, _ = main(capsys, sub, '--help')
+    assert code == 0 and 'usage: pc-robust ' + sub in out
 
 
 def test_synthesize_coverage_json(normal_yaml):
@@ -63,11 +75,11 @@ def test_synthesize_coverage_table(f16_yaml):
     (['certify', '--gain', '/nonexistent.json'], 'cannot read gain file /nonexistent.json'),
     (['tradeoff', '--points', '1'], '--points must be >= 2, got 1'),
 ])
-def test_bad_input_is_one_line_and_exit_2(args, fragment):
-    r = run(*args)
-    assert r.returncode == 2
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and fragment in lines[0], r.stderr
+def test_bad_input_is_one_line_and_exit_2(capsys, args, fragment):
+    code, _, err = main(capsys, *args)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], err
 
 
 def test_certify_a_gain_from_a_synthesize_json(tmp_path, f16_yaml):

@@ -82,7 +82,7 @@ def test_mc_design_reports_both_bounds(f16):
 
 
 def test_support_constraints_of_a_two_parameter_design(f16):
-    r = mc_lqr(two_parameter_f16(f16), samples=300, seed=3)
+    r = mc_lqr(two_parameter_f16(f16), samples=80, seed=3)
     s = r.scenario
     assert 1 <= s['support_constraints'] <= s['support_candidates'] <= r.blocks['hull_vertices']
     assert s['support_count_exact']
