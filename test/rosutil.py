@@ -199,3 +199,33 @@ def load_parameters(node, target, path):
         (r,) = set_parameters(node, target, {name: value})
         out[name] = (r.successful, r.reason)
     return out
+
+
+def wait_for_text(path: Path, text: str, timeout=60.0, proc=None) -> bool:
+    """Wait until the log file ``path`` holds ``text`` (or ``proc`` has exited)."""
+    return wait_until(lambda: (path.exists() and text in path.read_text(errors='replace'))
+                      or (proc is not None and proc.poll() is not None), timeout) and \
+        text in path.read_text(errors='replace')
+
+
+@contextmanager
+def process_group(*cmd, log: Path, env=None):
+    """Run a command in a process group of its own, as a terminal runs a foreground job.
+
+    ``os.killpg(proc.pid, signal.SIGINT)`` is then a Ctrl-C: every process of the
+    group gets it, the node's workers included. Whatever is left at the end is killed.
+    """
+    env = {**os.environ, 'RCUTILS_LOGGING_BUFFERED_STREAM': '0', 'PYTHONUNBUFFERED': '1',
+           **(env or {})}
+    out = open(log, 'w')  # noqa: SIM115 - closed below
+    proc = subprocess.Popen([str(c) for c in cmd], stdout=out, stderr=subprocess.STDOUT,
+                            env=env, start_new_session=True)
+    try:
+        yield proc
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait()
+        out.close()

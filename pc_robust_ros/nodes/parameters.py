@@ -16,6 +16,7 @@ the field and the rule), applies it after, and in the pre-set callback
 from __future__ import annotations
 
 import faulthandler
+import signal
 import sys
 import threading
 from collections.abc import Callable, Iterable, Mapping
@@ -225,57 +226,80 @@ def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
     work). Bad start-up parameters end with one line on stderr and exit code 2; a
     clean stop exits 0. Once the node's own work is closed, a teardown that takes
     longer than ``TEARDOWN_S`` prints the stacks and exits 1.
+
+    The signals are ours, not rclpy's: rclpy's handler shuts the context down at
+    once, under a node that still logs and publishes while it stops ("Failed to
+    publish log message to rosout: publisher's context is invalid"). Here a signal
+    only wakes the main thread, which closes the node, then the executor, and shuts
+    the context down last. The executor spins in a thread of its own, since a
+    signal cannot interrupt rcl's wait.
     """
     import rclpy
     from rclpy._rclpy_pybind11 import RCLError
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args)
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: Any) -> None:
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    closed = False
     try:
         try:
             node = make_node()
         except Exception as exc:
-            if not rclpy.ok():
-                # A SIGINT or SIGTERM during start-up: rclpy's handler shut the context
-                # down under the node being built. A stop, not an error.
-                return 0
+            if stop.is_set() or not rclpy.ok():
+                return 0  # a stop asked for while the node was being built
             if not isinstance(exc, (ConfigError, ValueError, TypeError, ParameterException,
                                     RCLError)):
                 raise
             # Every start-up parameter error: one line, exit 2, no traceback.
             print(f'{prog}: error: {str(exc).splitlines()[0]}', file=sys.stderr)
             return 2
-        try:
-            executor = MultiThreadedExecutor(num_threads=num_threads)
-            executor.add_node(node)
-        except RCLError:
-            if rclpy.ok():
-                raise
-            # The executor was being set up when a signal shut the context down.
-            node.close()
-            return 0
-        try:
-            executor.spin()
-        finally:
-            # Stop the node's own work first, let running callbacks return, then tear
-            # down: no half-published state, no callback on a destroyed entity.
-            node.close()
-            # Everything of ours is closed now (logs finished). The middleware's teardown
-            # has been seen to hang under load, inside rclpy's destroy_node; past
-            # TEARDOWN_S the process prints its stacks and exits 1 instead.
-            faulthandler.dump_traceback_later(TEARDOWN_S, exit=True)
-            executor.shutdown(timeout_sec=10.0)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        executor = MultiThreadedExecutor(num_threads=num_threads)
+        executor.add_node(node)
+        failed: list[BaseException] = []
+
+        def spin() -> None:
+            try:
+                executor.spin()
+            except ExternalShutdownException:
+                pass  # someone else shut the context down: a stop
+            except BaseException as exc:  # noqa: BLE001 - handed to the main thread
+                failed.append(exc)
+            finally:
+                stop.set()
+
+        spinner = threading.Thread(target=spin, name=f'{prog}-executor', daemon=True)
+        spinner.start()
+        stop.wait()
+        # Stop the node's own work first, while the context still stands (its last log
+        # lines reach rosout), let running callbacks return, then tear down.
+        closed = True
+        node.close()
+        # Everything of ours is closed now (logs finished). The middleware's teardown
+        # has been seen to hang under load, inside rclpy's destroy_node; past
+        # TEARDOWN_S the process prints its stacks and exits 1 instead.
+        faulthandler.dump_traceback_later(TEARDOWN_S, exit=True)
+        executor.shutdown(timeout_sec=10.0)
+        spinner.join(10.0)
+        if failed:
+            raise failed[0]
     finally:
         if node is not None:
+            if not closed:
+                node.close()
             node.destroy_node()
         try:
             rclpy.try_shutdown()
         except RCLError:
-            # rclpy's signal handler shut the context down at the same moment.
+            # The context was shut down by someone else at the same moment.
             if rclpy.ok():
                 raise
     return 0

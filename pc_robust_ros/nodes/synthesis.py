@@ -21,12 +21,10 @@ the node down.
 from __future__ import annotations
 
 import json
-import multiprocessing
-import os
 import sys
 import threading
 import time
-from concurrent.futures import CancelledError, Future, ProcessPoolExecutor
+from concurrent.futures import CancelledError, Future
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
@@ -38,33 +36,13 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from pc_robust_ros.core.names import Status
-from pc_robust_ros.params import SYNTHESIS_SETTINGS, design_arguments, model_from_parameters
+from pc_robust_ros.params import SYNTHESIS_SETTINGS
 
 from .messages import LATCHED, matrix_to_msg
 from .parameters import NodeParameters, run_node
+from .solve_worker import SolvePool
 
-__all__ = ['SynthesisNode', 'main', 'solve_job']
-
-def solve_job(model_params: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any]:
-    """Run one synthesis (in the worker process); return the result as JSON values."""
-    from pc_robust_ros.core import SynthesisError, design
-
-    model = model_from_parameters(model_params)
-    try:
-        r = design(model, settings['method'], **design_arguments(settings))
-    except (SynthesisError, ValueError) as exc:
-        return {'status': Status.ERROR.value, 'reason': str(exc), 'K': None}
-    except MemoryError as exc:
-        return {'status': Status.ERROR.value, 'K': None,
-                'reason': f'out of memory: {str(exc).splitlines()[0] if str(exc) else exc!r}'}
-    return r.to_dict()
-
-
-def _warm_up() -> bool:
-    import pc_robust_ros.core  # noqa: F401 - import numpy, scipy, clarabel once
-
-    return True
-
+__all__ = ['SynthesisNode', 'main']
 
 class SynthesisNode(Node):
     """PC/MC/worst-case EMS synthesis as a ROS 2 node (default name ``pc_synthesis``)."""
@@ -80,7 +58,7 @@ class SynthesisNode(Node):
         self._last_gain: np.ndarray | None = None
         self._gain_model: dict[str, Any] | None = None
         self._closing = False
-        self._pool = self._new_pool()
+        self._pool = SolvePool()
 
         self._group = ReentrantCallbackGroup()
         self._diag_group = MutuallyExclusiveCallbackGroup()
@@ -100,19 +78,6 @@ class SynthesisNode(Node):
             f'method {start.settings["method"]}')
 
     # -- synthesis ---------------------------------------------------------------
-    @staticmethod
-    def _new_pool() -> ProcessPoolExecutor:
-        # The worker's matrices are small: BLAS threads only contend with the node's
-        # executor and DDS threads for the cores (measured: slower, and erratic).
-        # The spawned child reads these when it imports numpy.
-        for var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
-            os.environ.setdefault(var, '1')
-        # 'spawn': never fork a process that runs DDS threads.
-        pool = ProcessPoolExecutor(max_workers=1,
-                                   mp_context=multiprocessing.get_context('spawn'))
-        pool.submit(_warm_up)
-        return pool
-
     def _synthesize_on_start(self) -> None:
         if self._start_timer is not None:
             self._start_timer.cancel()
@@ -140,12 +105,12 @@ class SynthesisNode(Node):
             model_params, settings, model = now.model_parameters, now.settings, now.model
             t0 = time.perf_counter()
             try:
-                fut: Future = self._pool.submit(solve_job, model_params, settings)
+                fut: Future = self._pool.submit(model_params, settings)
                 result = fut.result()
             except (BrokenProcessPool, CancelledError, RuntimeError) as exc:
                 if self._closing:
                     return False, 'shutting down: the synthesis was stopped, nothing published'
-                self._pool = self._new_pool()
+                self._pool = SolvePool()
                 result = {'status': Status.ERROR.value,
                           'reason': f'the solver process died ({exc})', 'K': None}
             wall = time.perf_counter() - t0
@@ -234,11 +199,7 @@ class SynthesisNode(Node):
     def close(self) -> None:
         """Stop taking work and end the worker process (a solve in progress is dropped)."""
         self._closing = True
-        procs = list(getattr(self._pool, '_processes', {}).values())
-        self._pool.shutdown(wait=False, cancel_futures=True)
-        for proc in procs:
-            if proc.is_alive():
-                proc.terminate()
+        self._pool.close()
 
 
 def _one_line(result: dict[str, Any]) -> str:

@@ -1,0 +1,98 @@
+"""The synthesis node's solve worker: one spawned process that a Ctrl-C does not reach.
+
+A terminal's Ctrl-C (and ``ros2 launch``'s) sends SIGINT to the whole process group,
+the worker included. A worker that took it printed ``Process SpawnProcess-1:`` and a
+``KeyboardInterrupt`` traceback from ``call_queue.get``, one per node. Here the worker
+ignores SIGINT from its first instruction on: the thread that starts it blocks SIGINT,
+the spawned interpreter inherits the blocked mask (``fork_exec`` keeps it, and Python
+never unblocks it), and the worker's initializer ignores SIGINT before it unblocks it,
+so a SIGINT that came in between is dropped. The node stops the worker itself
+(:meth:`SolvePool.close`).
+
+This module imports neither rclpy nor the node: the worker imports it to run
+:func:`solve_job`, and needs only the numerics.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+from concurrent.futures import Future, ProcessPoolExecutor
+from typing import Any
+
+from pc_robust_ros.core.names import Status
+from pc_robust_ros.params import design_arguments, model_from_parameters
+
+__all__ = ['SolvePool', 'solve_job']
+
+#: Seconds close() waits for a terminated worker before it kills it.
+TERMINATE_S = 5.0
+
+
+def solve_job(model_params: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any]:
+    """Run one synthesis (in the worker process); return the result as JSON values."""
+    from pc_robust_ros.core import SynthesisError, design
+
+    model = model_from_parameters(model_params)
+    try:
+        r = design(model, settings['method'], **design_arguments(settings))
+    except (SynthesisError, ValueError) as exc:
+        return {'status': Status.ERROR.value, 'reason': str(exc), 'K': None}
+    except MemoryError as exc:
+        return {'status': Status.ERROR.value, 'K': None,
+                'reason': f'out of memory: {str(exc).splitlines()[0] if str(exc) else exc!r}'}
+    return r.to_dict()
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+def _warm_up() -> bool:
+    import pc_robust_ros.core  # noqa: F401 - import numpy, scipy, clarabel once
+
+    return True
+
+
+class SolvePool:
+    """One worker process for solves; started at once and warmed up (imports done)."""
+
+    def __init__(self) -> None:
+        # The worker's matrices are small: BLAS threads only contend with the node's
+        # executor and DDS threads for the cores (measured: slower, and erratic).
+        # The spawned child reads these when it imports numpy.
+        for var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+            os.environ.setdefault(var, '1')
+        # 'spawn': never fork a process that runs DDS threads.
+        self._pool = ProcessPoolExecutor(max_workers=1, initializer=_ignore_sigint,
+                                         mp_context=multiprocessing.get_context('spawn'))
+        # A spawn pool starts its process in the submitting thread: block SIGINT there,
+        # so that the child starts with it blocked (see the module docstring).
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            self._pool.submit(_warm_up)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+    def submit(self, model_params: dict[str, Any], settings: dict[str, Any]) -> Future:
+        """Start one solve; the future's result is :func:`solve_job`'s."""
+        return self._pool.submit(solve_job, model_params, settings)
+
+    def close(self) -> None:
+        """End the worker (a solve in progress is dropped) and wait until it is gone."""
+        procs = list((getattr(self._pool, '_processes', None) or {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
+        for proc in procs:
+            proc.join(TERMINATE_S)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+        # Join the pool's manager thread now: left to the interpreter's exit, it wrote
+        # to a closed pipe ("Exception ignored ... OSError: [Errno 9] Bad file
+        # descriptor") when the stop came while the worker was still starting.
+        self._pool.shutdown(wait=True)
