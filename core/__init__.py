@@ -22,7 +22,7 @@ from .certify import Certification, certify
 from .decay import analyze
 from .densities import Beta, Density, Gamma, Normal, Tabulated, TruncatedNormal, Uniform
 from .design import design
-from .errors import ModelError, PcRobustError, SynthesisError
+from .errors import DesignError, ModelError, PcRobustError, SynthesisError
 from .galerkin import GalerkinModel, galerkin
 from .lqr import (
     coverage_dlqr,
@@ -40,15 +40,15 @@ from .model import UncertainModel
 from .names import Formulation, Method, Objective, Status, Truncation
 from .pc import PolynomialChaos, gauss_rule, generate_expansion
 from .result import SynthesisResult
-from .synthesis import synthesize
+from .synthesis import check_design, synthesize
 
 __all__ = [
     'Beta', 'Density', 'Gamma', 'Normal', 'Tabulated', 'TruncatedNormal', 'Uniform',
-    'PcRobustError', 'ModelError', 'SynthesisError',
+    'PcRobustError', 'ModelError', 'DesignError', 'SynthesisError',
     'Method', 'Objective', 'Status', 'Formulation', 'Truncation',
     'GalerkinModel', 'galerkin', 'UncertainModel',
     'PolynomialChaos', 'gauss_rule', 'generate_expansion',
-    'SynthesisResult', 'analyze', 'synthesize',
+    'SynthesisResult', 'analyze', 'synthesize', 'check_design',
     'pc_lqr', 'mc_lqr', 'worst_case_lqr', 'ems_decay_rate',
     'pc_dlqr', 'mc_dlqr', 'worst_case_dlqr', 'ems_decay_factor',
     'coverage_lqr', 'coverage_dlqr', 'certify', 'Certification', 'design',

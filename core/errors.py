@@ -13,7 +13,7 @@ compared), all under the same base.
 
 from __future__ import annotations
 
-__all__ = ['PcRobustError', 'ModelError', 'SynthesisError']
+__all__ = ['PcRobustError', 'ModelError', 'DesignError', 'SynthesisError']
 
 
 class PcRobustError(Exception):
@@ -22,6 +22,10 @@ class PcRobustError(Exception):
 
 class ModelError(PcRobustError, ValueError):
     """A model, expression or density that is malformed; the message names the field."""
+
+
+class DesignError(PcRobustError, ValueError):
+    """Design arguments that cannot go together (or with the model); names the fields."""
 
 
 class SynthesisError(PcRobustError, RuntimeError):

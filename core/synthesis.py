@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import SynthesisError
+from .errors import DesignError, SynthesisError
 from .galerkin import GalerkinModel
 from .lower_bound import lower_bound_design
 from .model import UncertainModel
@@ -61,9 +61,9 @@ from .verify import (
     verify_gain,
 )
 
-__all__ = ['synthesize', 'finish', 'worst_case_reference', 'CERTIFICATE_TOL', 'SINGULAR_Y',
-           'certified_alpha', 'with_sample_time', 'galerkin_closed_loop', 'check_order',
-           'check_samples', 'region_of']
+__all__ = ['synthesize', 'check_design', 'finish', 'worst_case_reference', 'CERTIFICATE_TOL',
+           'SINGULAR_Y', 'certified_alpha', 'with_sample_time', 'galerkin_closed_loop',
+           'check_order', 'check_samples', 'region_of']
 
 FloatArray = NDArray[np.float64]
 
@@ -221,6 +221,55 @@ def _worst_case_gap(model: UncertainModel, objective: Objective, alpha: float, t
     return (wc[1] - trace_p) / abs(wc[1]), 'computed'
 
 
+def check_design(model: UncertainModel, method: str = 'pc', *, order: int = 5,
+                 truncation: str = 'total', samples: int = 200, theorem: int = 3,
+                 objective: str = 'trace_y', decay_rate: float = 0.0,
+                 maximize_decay: bool = False, formulation: str = 'auto',
+                 solver: str = 'auto', sample_time: float = 0.0, **ignored: Any) -> None:
+    """Raise DesignError unless :func:`synthesize` can pose these arguments together.
+
+    The rules between arguments (and between them and the model), checked before any
+    work: the node checks a parameter set with it, so that a conflict is refused when
+    it is set, not at the next solve. Other keywords of ``synthesize`` are ignored.
+
+    Raises
+    ------
+    DesignError
+        Naming the fields: a value out of its set, theorem 2 without a decay rate,
+        ``dense`` or ``pc_lower_bound`` in the wrong time domain, a sample time that a
+        discrete model does not have.
+    """
+    try:
+        method_ = choice(Method, method, 'method')
+        if theorem not in (2, 3):
+            raise DesignError(f'theorem must be 2 or 3, got {theorem!r}')
+        choice(Objective, objective, 'objective')
+        if not math.isfinite(decay_rate) or decay_rate < 0:
+            raise DesignError(f'decay_rate must be >= 0, got {decay_rate!r}')
+        if theorem == 2 and decay_rate <= 0 and not maximize_decay:
+            raise DesignError('theorem 2 needs decay_rate > 0, or maximize_decay')
+        check_order(method_, order)
+        check_samples(method_, samples)
+        check_solver(solver)
+        formulation_ = choice(Formulation, formulation, 'formulation')
+        choice(Truncation, truncation, 'truncation')
+        held = with_sample_time(model, sample_time)
+    except DesignError:
+        raise
+    except ValueError as exc:
+        raise DesignError(str(exc)) from None
+    if held.discrete and formulation_ is Formulation.DENSE:
+        raise DesignError("formulation 'dense' is the continuous-time LMI as written; a "
+                          'discrete-time design uses auto, split or coupled')
+    if method_ is Method.PC_LOWER_BOUND:
+        if not held.discrete:
+            raise DesignError('method pc_lower_bound is a discrete-time design: give '
+                              'sample_time > 0 or a discrete-time model')
+        if theorem != 3 or decay_rate > 0:
+            raise DesignError('method pc_lower_bound is the LQR-like design of Theorem 3 '
+                              'without a decay rate; use theorem 3 and decay_rate 0')
+
+
 def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
                truncation: str = 'total', samples: int = 200, seed: int = 0, theorem: int = 3,
                objective: str = 'trace_y', decay_rate: float = 0.0,
@@ -309,32 +358,21 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
     >>> r.status, round(r.trace_y, 3)
     ('optimal', 733.081)
     """
+    check_design(model, method, order=order, truncation=truncation, samples=samples,
+                 theorem=theorem, objective=objective, decay_rate=decay_rate,
+                 maximize_decay=maximize_decay, formulation=formulation, solver=solver,
+                 sample_time=sample_time)
     method_ = choice(Method, method, 'method')
     if method_ is Method.COVERAGE:
         raise ValueError('method coverage is asked for by its level: coverage_lqr(model, '
                          'coverage) or design(model, coverage=...)')
-    if theorem not in (2, 3):
-        raise ValueError(f'theorem must be 2 or 3, got {theorem!r}')
     objective_ = choice(Objective, objective, 'objective')
-    if not math.isfinite(decay_rate) or decay_rate < 0:
-        raise ValueError(f'decay_rate must be >= 0, got {decay_rate!r}')
-    if theorem == 2 and decay_rate <= 0 and not maximize_decay:
-        raise ValueError('theorem 2 needs decay_rate > 0, or maximize_decay')
-    check_order(method_, order)
-    check_samples(method_, samples)
-    check_solver(solver)
     formulation_ = choice(Formulation, formulation, 'formulation')
     truncation_ = choice(Truncation, truncation, 'truncation')
     model = with_sample_time(model, sample_time)
-    if model.discrete and formulation_ is Formulation.DENSE:
-        raise ValueError("formulation 'dense' is the continuous-time LMI as written; a "
-                         'discrete-time design uses auto, split or coupled')
     A0, B0 = model.nominal()
     check_stabilizable(A0, B0, 'the mean of Δ', discrete=model.discrete)
     if method_ is Method.PC_LOWER_BOUND:
-        if theorem != 3 or decay_rate > 0:
-            raise ValueError('method pc_lower_bound is the LQR-like design of Theorem 3 '
-                             'without a decay rate; use theorem 3 and decay_rate 0')
         return lower_bound_design(model, order, truncation_, verify=verify)
 
     problem = pose(model, method_, order=order, truncation=truncation_, samples=samples,
