@@ -22,13 +22,14 @@ import math
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ModelError
 
-__all__ = ['ExpressionError', 'Expr', 'parse_expression', 'FUNCTIONS']
+__all__ = ['shorten', 'ExpressionError', 'Expr', 'parse_expression', 'FUNCTIONS']
 
 #: Named functions an expression may call, with their numpy implementation.
 FUNCTIONS: dict[str, Callable[[NDArray[np.float64]], NDArray[np.float64]]] = {
@@ -45,6 +46,9 @@ CONSTANTS = {'pi': math.pi}
 
 _MAX_EXPONENT = 64
 _MAX_LENGTH = 2000
+#: Nesting (parentheses, calls, signs) at most: the parser and the evaluation recurse once
+#: a level; 200 nested parentheses ended in RecursionError, which took a node down.
+_MAX_DEPTH = 50
 
 _TOKEN = re.compile(
     r'\s*(?:'
@@ -57,6 +61,12 @@ _TOKEN = re.compile(
 
 class ExpressionError(ModelError):
     """An entry expression that cannot be parsed or evaluated."""
+
+
+def shorten(value: Any, limit: int = 80) -> str:
+    """Return ``repr(value)``, cut to ``limit`` characters for an error message."""
+    text = repr(value)
+    return text if len(text) <= limit else f'{text[:limit - 25]}... ({len(text)} characters)'
 
 
 Polynomial = dict[tuple[int, ...], float]
@@ -227,6 +237,12 @@ class _Parser:
             self.tokens.append((kind, m.group(kind), m.start(kind)))
             pos = m.end()
         self.i = 0
+        self.depth = 0
+
+    def nest(self, pos: int) -> None:
+        self.depth += 1
+        if self.depth > _MAX_DEPTH:
+            raise ExpressionError(f'nested deeper than {_MAX_DEPTH} levels at position {pos}')
 
     def peek(self) -> tuple[str, str, int] | None:
         return self.tokens[self.i] if self.i < len(self.tokens) else None
@@ -272,7 +288,9 @@ class _Parser:
         tok = self.peek()
         if tok and tok[0] == 'op' and tok[1] in '+-':
             self.take()
+            self.nest(tok[2])
             inner = self.unary()
+            self.depth -= 1
             return inner if tok[1] == '+' else Expr('neg', args=(inner,))
         return self.power()
 
@@ -320,8 +338,10 @@ class _Parser:
                         f'allowed: {", ".join(sorted(FUNCTIONS))}'
                     )
                 self.take()
+                self.nest(pos)
                 arg = self.expr()
                 self.expect(')')
+                self.depth -= 1
                 return Expr('call', name=text, args=(arg,))
             if text in self.names:
                 return Expr('var', name=text)
@@ -332,8 +352,10 @@ class _Parser:
                 f'unknown name {text!r} at position {pos} (declared parameters: {declared})'
             )
         if kind == 'op' and text == '(':
+            self.nest(pos)
             e = self.expr()
             self.expect(')')
+            self.depth -= 1
             return e
         raise ExpressionError(f'unexpected {text!r} at position {pos}')
 
@@ -375,7 +397,8 @@ def parse_expression(text: str | float | int, names: tuple[str, ...] | frozenset
     if not isinstance(text, str):
         raise ExpressionError(f'expected a number or an expression, got {type(text).__name__}')
     if len(text) > _MAX_LENGTH:
-        raise ExpressionError(f'expression longer than {_MAX_LENGTH} characters')
+        raise ExpressionError(f'expression of {len(text)} characters, longer than the limit '
+                              f'of {_MAX_LENGTH}')
     e = _Parser(text, frozenset(names)).parse()
     if e.is_constant():
         v = float(e.evaluate({}))

@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from .densities import Density, parse_density
 from .errors import ModelError
-from .expr import Expr, ExpressionError, parse_expression
+from .expr import Expr, ExpressionError, parse_expression, shorten
 
 __all__ = ['RandomParameter', 'DependenceTerm', 'Structure', 'UncertainModel', 'check_shape']
 
@@ -549,7 +549,8 @@ def parse_matrix(values: Sequence[Any], rows: int, cols: int, name: str,
             try:
                 row.append(parse_expression(vals[i * cols + j], tuple(names)))
             except ExpressionError as exc:
-                raise ModelError(f'{name}[{i},{j}] = {vals[i * cols + j]!r}: {exc}') from None
+                entry = shorten(vals[i * cols + j])
+                raise ModelError(f'{name}[{i},{j}] = {entry}: {exc}') from None
         out.append(tuple(row))
     return tuple(out)
 
