@@ -196,8 +196,9 @@ def test_a_refused_solve_reports_the_model_of_the_latched_gain(ros, f16_yaml, tm
                  'model.inputs': ['f'], 'model.A': ['-1 + 0.1*d', '0', '0', '1'],
                  'model.B': [0.0, 1.0], 'model.Q': [1.0, 0.0, 0.0, 1.0], 'model.R': [1.0]}
         assert set_parameters(client, '/pc_synthesis', other, atomic=True)[0].successful
-        assert set_parameters(client, '/pc_synthesis', {'theorem': 2, 'decay_rate': 3.0})[0] \
-            .successful
+        # Together: theorem 2 alone (decay_rate 0) is refused when it is set.
+        assert set_parameters(client, '/pc_synthesis', {'theorem': 2, 'decay_rate': 3.0},
+                              atomic=True)[0].successful
         res = trigger(client, '/pc_synthesis/synthesize')
         assert not res.success
         assert spin_until(client, lambda: len(report) >= 2, 10)

@@ -302,8 +302,9 @@ def test_atomic_model_change_and_failures(ros, f16_yaml, tmp_path):
         # An infeasible decay rate: success=false with the reason; the gain stays.
         two_bad = {**two, 'model.A': ['-1 + 0.1*d', '0', '0', '1'], 'model.B': [0.0, 1.0]}
         assert set_parameters(client, '/pc_synthesis', two_bad, atomic=True)[0].successful
-        assert set_parameters(client, '/pc_synthesis', {'theorem': 2, 'decay_rate': 3.0})[0] \
-            .successful
+        # Together: theorem 2 alone (decay_rate 0) is refused when it is set.
+        assert set_parameters(client, '/pc_synthesis', {'theorem': 2, 'decay_rate': 3.0},
+                              atomic=True)[0].successful
         kept = msg_to_matrix(gain.last)
         res = trigger(client, '/pc_synthesis/synthesize')
         assert not res.success and res.message.startswith('infeasible')

@@ -97,17 +97,27 @@ class NodeParameters:
         Whether the model (``model.*``, ``model_file``) is fixed while the node runs.
     on_model_change
         Called (with the lock held) after the model changed.
+    rules
+        The rules between settings (and the model), ``rules(settings, model)``
+        raising ConfigError: checked at start-up and on every proposed set, so that a
+        conflict is refused when it is set. Settings set together in one atomic call
+        are judged together.
+    load
+        Validate the start-up values and start judging sets now (a managed node
+        declares at construction and loads when it is configured).
 
     Raises
     ------
     ConfigError
         When the start-up parameters are bad: an unknown name, a bad value, a bad
-        model or model file (naming the field).
+        model or model file, conflicting settings (naming the field).
     """
 
     def __init__(self, node: Node, table: Iterable[Setting], *, fixed: Iterable[str] = (),
                  fixed_reason: str = '', model_fixed: bool = False,
-                 on_model_change: Callable[[UncertainModel], None] | None = None) -> None:
+                 on_model_change: Callable[[UncertainModel], None] | None = None,
+                 rules: Callable[[Mapping[str, Any], UncertainModel], None] | None = None,
+                 load: bool = True) -> None:
         self.node = node
         self.table = tuple(table)
         self.names = {s.name for s in self.table}
@@ -116,21 +126,52 @@ class NodeParameters:
         self.model_fixed = model_fixed
         self.lock = threading.Lock()
         self._on_model_change = on_model_change
+        self._rules = rules
+        self._callbacks: list[tuple[Callable[..., Any], Callable[..., Any]]] = []
         self._declare()
+        if load:
+            self.load()
+
+    def load(self) -> None:
+        """Validate the current values as one set, then judge every set from now on.
+
+        Raises
+        ------
+        ConfigError
+            Naming the bad field (the parameters are left as they are).
+        """
+        node = self.node
         # Validate the start-up values as one set: a bad file stops the node here, with
         # the bad field named, before anything is advertised.
-        self.settings = {s.name: check_setting(self.table, s.name,
-                                               plain(node.get_parameter(s.name).value))
-                         for s in self.table}
-        path = self.settings.get(_MODEL_FILE) or ''
+        settings = {s.name: check_setting(self.table, s.name,
+                                          plain(node.get_parameter(s.name).value))
+                    for s in self.table}
+        path = settings.get(_MODEL_FILE) or ''
         if path:
             loaded = model_file_parameters(path, node.get_fully_qualified_name())
             node.set_parameters([Parameter(k, value=loaded.get(k, '')) for k in MODEL_KEYS])
-        self.model_parameters = _current_model_parameters(node)
-        self.model = model_from_parameters(self.model_parameters)
-        node.add_pre_set_parameters_callback(self._pre_set)
-        node.add_on_set_parameters_callback(self._on_set)
-        node.add_post_set_parameters_callback(self._after_set)
+        model_parameters = _current_model_parameters(node)
+        model = model_from_parameters(model_parameters)
+        if self._rules is not None:
+            self._rules(settings, model)
+        with self.lock:
+            self.settings, self.model_parameters, self.model = settings, model_parameters, model
+        if not self._callbacks:
+            for add, remove, cb in (
+                    (node.add_pre_set_parameters_callback,
+                     node.remove_pre_set_parameters_callback, self._pre_set),
+                    (node.add_on_set_parameters_callback,
+                     node.remove_on_set_parameters_callback, self._on_set),
+                    (node.add_post_set_parameters_callback,
+                     node.remove_post_set_parameters_callback, self._after_set)):
+                add(cb)
+                self._callbacks.append((remove, cb))
+
+    def unload(self) -> None:
+        """Stop judging sets (a managed node's cleanup); the parameters stay declared."""
+        for remove, cb in self._callbacks:
+            remove(cb)
+        self._callbacks.clear()
 
     def _declare(self) -> None:
         node = self.node
@@ -154,15 +195,35 @@ class NodeParameters:
             return Snapshot(dict(self.model_parameters), self.model, dict(self.settings))
 
     # -- the set callbacks --------------------------------------------------------------
+    def _keep_types(self, names: Iterable[str]) -> None:
+        """Give each descriptor the type of its parameter's value again.
+
+        rclpy gives a dynamically typed parameter's stored descriptor the type of a
+        *proposed* value before the on-set callbacks judge it (``Node._apply_descriptor``),
+        so a refused ``order 5.5`` left ``ros2 param describe`` saying ``double``. Every
+        refusal here, and every new set, puts the type of the value back.
+        """
+        node = self.node
+        for name in names:
+            if node.has_parameter(name):
+                node.describe_parameter(name).type = node.get_parameter(name).type_.value
+
     def _pre_set(self, params: list[Parameter]) -> list[Parameter]:
+        # A set that rclpy itself refused (a range) may have left a type behind.
+        self._keep_types([*MODEL_KEYS, *self.names])
         out = []
         touched = {p.name for p in params}
         for p in params:
             setting = next((s for s in self.table if s.name == p.name), None)
-            if setting is not None and setting.type in ('bool', 'integer', 'double') and \
-                    isinstance(p.value, str):
+            if setting is not None and setting.type != 'string' and \
+                    p.type_ != Parameter.Type.NOT_SET:
+                # The value in its declared type where that loses nothing: '1e-06' (ROS
+                # tools that go through PyYAML send it as a string) and 1 for a double,
+                # 5.0 for an integer.
                 try:
-                    p = Parameter(p.name, value=setting.check(p.value))
+                    value = setting.check(plain(p.value))
+                    if value is not None:
+                        p = Parameter(p.name, value=value)
                 except ValueError:
                     pass  # judged (and refused, naming the rule) in _on_set
             out.append(p)
@@ -171,8 +232,8 @@ class NodeParameters:
                 try:
                     loaded = model_file_parameters(p.value,
                                                    self.node.get_fully_qualified_name())
-                except ConfigError:
-                    continue  # refused in _on_set, with the file's error
+                except Exception:  # noqa: BLE001, S112 - refused in _on_set, with its error
+                    continue
                 out.extend(Parameter(k, value=loaded.get(k, '')) for k in MODEL_KEYS
                            if k not in touched)
         if (touched & set(MODEL_KEYS)) and _MODEL_FILE not in touched and \
@@ -183,19 +244,26 @@ class NodeParameters:
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         """Judge a proposed set (only this node's names); never act here."""
         try:
+            settings = dict(self.settings)
             for p in params:
                 if p.name in self.fixed or (self.model_fixed and (
                         p.name in MODEL_KEYS or p.name == _MODEL_FILE)):
                     raise ValueError(f'{p.name} {self.fixed_reason}')
                 if p.name in self.names:
-                    value = check_setting(self.table, p.name, plain(p.value))
+                    settings[p.name] = value = check_setting(self.table, p.name, plain(p.value))
                     if p.name == _MODEL_FILE and value:
                         model_file_parameters(value, self.node.get_fully_qualified_name())
             proposed = proposed_model(self.model_parameters, params)
-            if proposed is not None:
-                model_from_parameters(proposed)
+            model = self.model if proposed is None else model_from_parameters(proposed)
+            if self._rules is not None:
+                self._rules(settings, model)
         except (ConfigError, ValueError) as exc:
+            self._keep_types(p.name for p in params)
             return SetParametersResult(successful=False, reason=str(exc))
+        except Exception as exc:  # noqa: BLE001 - a bug must not take the node down
+            self._keep_types(p.name for p in params)
+            return SetParametersResult(successful=False,
+                                       reason=f'refused: {type(exc).__name__}: {exc}'[:500])
         return SetParametersResult(successful=True)
 
     def _after_set(self, params: list[Parameter]) -> None:

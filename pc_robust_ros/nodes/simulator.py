@@ -42,10 +42,8 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, Float64MultiArray, String
 
@@ -56,7 +54,7 @@ from pc_robust_ros.core.simulate import (
     draw_deltas,
     draw_initial_states,
 )
-from pc_robust_ros.params import SIM_SETTINGS, ConfigError, check_setting
+from pc_robust_ros.params import SIM_SETTINGS, ConfigError, check_sim_settings
 from pc_robust_ros.runs import RunLogError
 from pc_robust_ros.runs.schema import INPUT_LABELS, SAMPLE_LABELS, STATE_LABELS
 from pc_robust_ros.runs.simulation import (
@@ -70,7 +68,6 @@ from .messages import (
     LATCHED,
     matrix_to_msg,
     msg_to_matrix,
-    plain,
     subscribe_latched_and_volatile,
 )
 from .parameters import NodeParameters, run_node
@@ -81,8 +78,6 @@ __all__ = ['SimulatorNode', 'main']
 _FIXED = {'samples', 'seed', 'x0', 'x0_mode', 'x0_cov', 'gain_topics'}
 #: States and inputs: reliable with a bounded queue (high rate, large messages).
 STATES_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-#: The settings whose combination must hold: dt divides controller_sample_time.
-_SAMPLING = ('controller_sample_time', 'dt')
 
 
 @dataclass
@@ -101,16 +96,12 @@ class SimulatorNode(Node):
         self._params = NodeParameters(
             self, SIM_SETTINGS, fixed=_FIXED, model_fixed=True,
             fixed_reason='fixes the shared plant draws; set it in the parameter file and '
-                         'restart the node')
+                         'restart the node',
+            # A period dt does not divide is refused when it is set, and stops the node at
+            # start-up, before anything runs.
+            rules=check_sim_settings)
         start = self._params.snapshot()
         self._model = start.model
-        try:
-            # A period dt does not divide stops the node here, before anything runs.
-            check_sampling(start.model, start.settings['dt'],
-                           start.settings['controller_sample_time'])
-        except ValueError as exc:
-            raise ConfigError(str(exc)) from None
-        self.add_on_set_parameters_callback(self._check_sampling)
         self._gain_topics = self._resolve(start.settings['gain_topics'])
         self._deltas, self._x0 = self._draw(start.settings)
 
@@ -162,24 +153,6 @@ class SimulatorNode(Node):
         """Return the number of steps of a run, ``duration / dt``."""
         settings = self._params.snapshot().settings
         return max(1, int(round(settings['duration'] / settings['dt'])))
-
-    def _check_sampling(self, params: list[Parameter]) -> SetParametersResult:
-        """Refuse a set after which dt would not divide controller_sample_time."""
-        touched = {p.name: p.value for p in params if p.name in _SAMPLING}
-        if not touched:
-            return SetParametersResult(successful=True)
-        current = self._params.snapshot().settings
-        try:
-            value = {k: check_setting(SIM_SETTINGS, k, plain(touched[k])) if k in touched
-                     else current[k] for k in _SAMPLING}
-        except (ConfigError, ValueError):
-            # A bad value on its own: refused by the table's callback, naming the rule.
-            return SetParametersResult(successful=True)
-        try:
-            check_sampling(self._model, value['dt'], value['controller_sample_time'])
-        except ValueError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
 
     def _sample_time(self, report: dict[str, Any] | None, settings: dict[str, Any],
                      design: str) -> tuple[float, float]:

@@ -36,7 +36,7 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from pc_robust_ros.core.names import Status
-from pc_robust_ros.params import SYNTHESIS_SETTINGS
+from pc_robust_ros.params import SYNTHESIS_SETTINGS, check_synthesis_settings
 
 from .messages import LATCHED, matrix_to_msg
 from .parameters import NodeParameters, run_node
@@ -49,7 +49,7 @@ class SynthesisNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('pc_synthesis', **kwargs)
-        self._params = NodeParameters(self, SYNTHESIS_SETTINGS)
+        self._params = NodeParameters(self, SYNTHESIS_SETTINGS, rules=check_synthesis_settings)
         start = self._params.snapshot()
 
         self._busy = threading.Lock()

@@ -15,12 +15,15 @@ from .model_params import (
 )
 from .ros_yaml import ROS_OWN, WILDCARD, ConfigError, is_ros_own, read_parameters, read_sections
 from .settings import (
+    MAX_STEPS,
     MODEL_FILE_SETTING,
     NODE_ONLY,
     SIM_SETTINGS,
     SYNTHESIS_SETTINGS,
     Setting,
     check_setting,
+    check_sim_settings,
+    check_synthesis_settings,
     design_arguments,
     resolve_settings,
 )
@@ -31,6 +34,6 @@ __all__ = [
     'MODEL_KEYS', 'model_parameters', 'model_from_parameters', 'model_file_parameters',
     'resolved_model_parameters', 'load_model', 'PACKAGE', 'default_params_file',
     'default_settings_file', 'package_config', 'Setting', 'MODEL_FILE_SETTING', 'NODE_ONLY',
-    'SYNTHESIS_SETTINGS', 'SIM_SETTINGS', 'check_setting', 'resolve_settings',
-    'design_arguments',
+    'SYNTHESIS_SETTINGS', 'SIM_SETTINGS', 'MAX_STEPS', 'check_setting', 'resolve_settings',
+    'design_arguments', 'check_synthesis_settings', 'check_sim_settings',
 ]

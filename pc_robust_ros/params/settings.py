@@ -13,14 +13,19 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from pc_robust_ros.core.errors import PcRobustError
+from pc_robust_ros.core.model import UncertainModel
 from pc_robust_ros.core.names import Formulation, Method, Objective, Truncation
+from pc_robust_ros.core.simulate import check_sampling
 from pc_robust_ros.core.solvers import check_solver
+from pc_robust_ros.core.synthesis import check_design
 from pc_robust_ros.core.verify import CONFIDENCE
 
-from .ros_yaml import parse_ros_scalar
+from .ros_yaml import ConfigError, parse_ros_scalar
 
 __all__ = ['Setting', 'MODEL_FILE_SETTING', 'SYNTHESIS_SETTINGS', 'SIM_SETTINGS',
-           'NODE_ONLY', 'check_setting', 'resolve_settings', 'design_arguments']
+           'NODE_ONLY', 'MAX_STEPS', 'check_setting', 'resolve_settings', 'design_arguments',
+           'check_synthesis_settings', 'check_sim_settings']
 
 
 @dataclass(frozen=True)
@@ -254,3 +259,35 @@ def design_arguments(settings: Mapping[str, Any]) -> dict[str, Any]:
     Every synthesis setting but :data:`NODE_ONLY` (``method`` is positional).
     """
     return {s.name: settings[s.name] for s in SYNTHESIS_SETTINGS if s.name not in NODE_ONLY}
+
+
+def check_synthesis_settings(settings: Mapping[str, Any], model: UncertainModel) -> None:
+    """Raise ConfigError when resolved synthesis settings conflict (with the model too).
+
+    The rules between settings, as :func:`~pc_robust_ros.core.synthesis.check_design`
+    states them; each value on its own was checked by its :class:`Setting`.
+    """
+    try:
+        check_design(model, settings['method'], **design_arguments(settings))
+    except (PcRobustError, ValueError) as exc:
+        raise ConfigError(str(exc)) from None
+
+
+#: Steps of one simulator run (duration / dt) at most: a run logs every step.
+MAX_STEPS = 1_000_000
+
+
+def check_sim_settings(settings: Mapping[str, Any], model: UncertainModel) -> None:
+    """Raise ConfigError when resolved simulator settings conflict (with the model too).
+
+    ``dt`` must divide ``controller_sample_time`` (and be the period of a discrete-time
+    model), and a run is at most :data:`MAX_STEPS` steps.
+    """
+    steps = settings['duration'] / settings['dt']
+    if steps > MAX_STEPS + 0.5:
+        raise ConfigError(f'duration / dt = {settings["duration"]:g} / {settings["dt"]:g} = '
+                          f'{steps:.3g} steps per run, more than the limit of {MAX_STEPS:,}')
+    try:
+        check_sampling(model, settings['dt'], settings['controller_sample_time'])
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None

@@ -1,0 +1,132 @@
+"""Parameter sets as `ros2 param set` makes them, across processes: refusals and conflicts.
+
+A refused set leaves value, type and descriptor exactly as they were; a set that
+conflicts with another parameter is refused when it is made, with the reason, unless
+both are set together in one atomic call.
+"""
+
+from __future__ import annotations
+
+import subprocess
+
+import pytest
+import rclpy
+from rcl_interfaces.srv import DescribeParameters, GetParameterTypes
+from rosutil import BIN, call, get_parameters, running, set_parameters
+
+pytestmark = pytest.mark.ros
+
+
+def described(node, target, names):
+    """Return every field of each descriptor and the type of each value, as `ros2 param
+    describe` and `ros2 param get` show them."""
+    cli = node.create_client(DescribeParameters, f'{target}/describe_parameters')
+    d = call(node, cli, DescribeParameters.Request(names=list(names)), resend=True)
+    cli = node.create_client(GetParameterTypes, f'{target}/get_parameter_types')
+    t = call(node, cli, GetParameterTypes.Request(names=list(names)), resend=True)
+    fields = [{k: str(getattr(x, k)) for k in x.get_fields_and_field_types()}
+              for x in d.descriptors]
+    return list(zip(fields, t.types, get_parameters(node, target, names), strict=True))
+
+
+#: Refused sets of the synthesis node: (name, value, words of the reason).
+REFUSED = [
+    ('order', 5.5, 'order must be an integer, got 5.5'),
+    ('order', 'five', "order must be an integer, got 'five'"),
+    ('order', 61, 'out of range'),
+    ('sample_time', 'abc', "sample_time must be a number, got 'abc'"),
+    ('sample_time', -1, 'sample_time must be >= 0'),
+    ('method', 5, 'method must be a string, got 5'),
+    ('maximize_decay', 'yes please', 'maximize_decay must be true or false'),
+    ('model.Q', ['a'], 'model.Q must be a list of numbers'),
+    ('model.A', [1.0, 2.0], 'model.A must have 5x5 = 25 entries'),
+]
+
+
+def test_a_refused_set_leaves_value_type_and_descriptor_as_they_were(ros, f16_yaml, tmp_path):
+    client = rclpy.create_node('refused_set_client')
+    names = sorted({name for name, _, _ in REFUSED})
+    with running('synthesis_node', '--ros-args', '--params-file', str(f16_yaml),
+                 log_dir=tmp_path):
+        before = described(client, '/pc_synthesis', names)
+        for name, value, reason in REFUSED:
+            (r,) = set_parameters(client, '/pc_synthesis', {name: value})
+            assert not r.successful and reason in r.reason, (name, value, r.reason)
+            assert described(client, '/pc_synthesis', names) == before, (name, value)
+        # Two at once, one refused: neither changes.
+        (r,) = set_parameters(client, '/pc_synthesis', {'order': 7, 'sample_time': 'x'},
+                              atomic=True)
+        assert not r.successful
+        assert described(client, '/pc_synthesis', names) == before
+        # An accepted set keeps the declared type: 1 for a double, 6.0 for an integer.
+        (r,) = set_parameters(client, '/pc_synthesis', {'sample_time': 1})
+        (s,) = set_parameters(client, '/pc_synthesis', {'order': 6.0})
+        assert r.successful and s.successful, (r.reason, s.reason)
+        after = {n: (t, v) for n, (_, t, v) in zip(names, described(client, '/pc_synthesis',
+                                                                     names), strict=True)}
+        assert after['sample_time'] == (3, 1.0) and after['order'] == (2, 6)  # double, integer
+    client.destroy_node()
+
+
+def test_conflicts_are_refused_when_set_unless_resolved_in_one_atomic_set(ros, f16_yaml,
+                                                                          tmp_path):
+    client = rclpy.create_node('conflict_client')
+    with running('synthesis_node', '--ros-args', '--params-file', str(f16_yaml), '-p',
+                 'sample_time:=0.4', '-p', 'method:=pc_lower_bound', log_dir=tmp_path):
+        (r,) = set_parameters(client, '/pc_synthesis', {'sample_time': 0.0})
+        assert not r.successful and r.reason == (
+            'method pc_lower_bound is a discrete-time design: give sample_time > 0 or a '
+            'discrete-time model'), r.reason
+        (r,) = set_parameters(client, '/pc_synthesis', {'decay_rate': 0.5})
+        assert not r.successful and 'pc_lower_bound is the LQR-like design of Theorem 3' \
+            in r.reason, r.reason
+        (r,) = set_parameters(client, '/pc_synthesis', {'formulation': 'dense'})
+        assert not r.successful and "formulation 'dense' is the continuous-time LMI" \
+            in r.reason, r.reason
+        assert get_parameters(client, '/pc_synthesis',
+                              ['sample_time', 'method', 'decay_rate', 'formulation']) == \
+            [0.4, 'pc_lower_bound', 0.0, 'auto']
+        # Together, in one atomic set, the same values resolve the conflict.
+        (r,) = set_parameters(client, '/pc_synthesis', {'method': 'pc', 'sample_time': 0.0,
+                                                        'theorem': 2, 'decay_rate': 0.5},
+                              atomic=True)
+        assert r.successful, r.reason
+        (r,) = set_parameters(client, '/pc_synthesis', {'decay_rate': 0.0})
+        assert not r.successful and r.reason == \
+            'theorem 2 needs decay_rate > 0, or maximize_decay', r.reason
+        (r,) = set_parameters(client, '/pc_synthesis', {'maximize_decay': True,
+                                                        'decay_rate': 0.0}, atomic=True)
+        assert r.successful, r.reason
+    client.destroy_node()
+
+
+def test_simulator_conflicts_and_the_bound_on_steps(ros, f16_yaml, tmp_path):
+    client = rclpy.create_node('sim_conflict_client')
+    with running('f16_sim_node', '--ros-args', '--params-file', str(f16_yaml), '-p',
+                 f'log_dir:={tmp_path}', '-p', 'controller_sample_time:=0.1', log_dir=tmp_path):
+        (r,) = set_parameters(client, '/f16_sim', {'dt': 0.03})
+        assert not r.successful and 'dt' in r.reason and '0.03' in r.reason, r.reason
+        (r,) = set_parameters(client, '/f16_sim', {'dt': 1e-9})
+        assert not r.successful and r.reason == (
+            'duration / dt = 10 / 1e-09 = 1e+10 steps per run, more than the limit of '
+            '1,000,000'), r.reason
+        (r,) = set_parameters(client, '/f16_sim', {'dt': 0.02, 'controller_sample_time': 0.2},
+                              atomic=True)
+        assert r.successful, r.reason
+        assert get_parameters(client, '/f16_sim', ['dt', 'controller_sample_time']) == \
+            [0.02, 0.2]
+    client.destroy_node()
+
+
+def test_a_conflict_at_start_up_is_one_line_and_exit_2(f16_yaml):
+    r = subprocess.run([str(BIN / 'f16_sim_node'), '--ros-args', '--params-file', str(f16_yaml),
+                        '-p', 'dt:=1e-9'], capture_output=True, text=True, timeout=60)
+    assert (r.returncode, r.stderr) == (2, (
+        'f16_sim_node: error: duration / dt = 10 / 1e-09 = 1e+10 steps per run, more than '
+        'the limit of 1,000,000\n'))
+    r = subprocess.run([str(BIN / 'synthesis_node'), '--ros-args', '--params-file',
+                        str(f16_yaml), '-p', 'method:=pc_lower_bound'],
+                       capture_output=True, text=True, timeout=60)
+    assert (r.returncode, r.stderr) == (2, (
+        'synthesis_node: error: method pc_lower_bound is a discrete-time design: give '
+        'sample_time > 0 or a discrete-time model\n'))
