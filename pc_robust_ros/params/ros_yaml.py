@@ -19,6 +19,7 @@ file like any other; the parameters that belong to rclpy itself
 from __future__ import annotations
 
 import re
+import stat
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,8 +29,9 @@ import yaml
 
 from pc_robust_ros.core.errors import PcRobustError
 
-__all__ = ['ConfigError', 'WILDCARD', 'ROS_OWN', 'Section', 'read_sections', 'read_parameters',
-           'node_key_matches', 'applies', 'is_ros_own', 'parse_ros_scalar']
+__all__ = ['ConfigError', 'WILDCARD', 'ROS_OWN', 'MAX_FILE_BYTES', 'MAX_DEPTH', 'Section',
+           'read_text', 'read_sections', 'read_parameters', 'node_key_matches', 'applies',
+           'is_ros_own', 'parse_ros_scalar']
 
 WILDCARD = '/**'
 #: Parameters every rclpy node has: they belong to rclpy, not to a node's settings.
@@ -45,8 +47,36 @@ def is_ros_own(name: str) -> bool:
     return name in ROS_OWN or name.startswith('qos_overrides.')
 
 
-class _RosLoader(yaml.SafeLoader):
-    """YAML loader that types plain scalars as ROS does (``1e2`` is a double)."""
+#: The largest parameter file read, in bytes: refused at once, before a byte is parsed.
+#: A 50 MB file blocked a node's parameter service for 57 s; a 3.4 MB model file takes
+#: 1.2-1.9 s here (libyaml, on a loaded 2-core machine); the F-16 model is 1.2 kB.
+MAX_FILE_BYTES = 2 * 2**20
+#: Nesting of maps and lists at most (the model's is 4): 3000 nested maps ended in
+#: RecursionError, which took a node down.
+MAX_DEPTH = 32
+
+_BASE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
+class _RosLoader(_BASE_LOADER):  # type: ignore[misc, valid-type]
+    """YAML loader that types plain scalars as ROS does (``1e2`` is a double).
+
+    A key given twice in one map is an error (PyYAML keeps the last one silently).
+    """
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            line = key_node.start_mark.line + 1
+            try:
+                if key in seen:
+                    raise ConfigError(f'line {line}: key {key!r} is given twice in one map '
+                                      f'(first on line {seen[key]})')
+            except TypeError:
+                continue  # an unhashable key: the base class names it
+            seen[key] = line
+        return super().construct_mapping(node, deep=deep)
 
 
 # PyYAML follows YAML 1.1, where ``1.0e2`` (no exponent sign) is a string; ROS's
@@ -140,6 +170,52 @@ class Section:
         return all(t in ('*', '**') for t in _tokens(self.key))
 
 
+def read_text(path: Path, what: str = 'parameter file', limit: int = MAX_FILE_BYTES) -> str:
+    """Return a text file's contents, or raise ConfigError naming the file.
+
+    Only a regular file of at most ``limit`` bytes of UTF-8 is read (never a device,
+    a directory or a pipe).
+    """
+    try:
+        st = path.stat()
+        if stat.S_ISDIR(st.st_mode):
+            raise ConfigError(f'cannot read {what} {path}: it is a directory')
+        if not stat.S_ISREG(st.st_mode):
+            raise ConfigError(f'cannot read {what} {path}: not a regular file')
+        if st.st_size > limit:
+            raise ConfigError(f'{what} {path} has {st.st_size:,} bytes, more than the limit '
+                              f'of {limit:,}')
+        with path.open('rb') as f:
+            data = f.read(limit + 1)
+    except OSError as exc:
+        raise ConfigError(f'cannot read {what} {path}: {exc.strerror}') from None
+    if len(data) > limit:
+        raise ConfigError(f'{what} {path} has more than the limit of {limit:,} bytes')
+    try:
+        return data.decode('utf-8')
+    except UnicodeDecodeError as exc:
+        line = data.count(b'\n', 0, exc.start) + 1
+        raise ConfigError(f'{what} {path} is not UTF-8 text: byte 0x{data[exc.start]:02x} on '
+                          f'line {line}') from None
+
+
+def _check_structure(text: str) -> None:
+    """Refuse nesting deeper than MAX_DEPTH and YAML aliases, before anything is built."""
+    depth = 0
+    for event in yaml.parse(text, Loader=_BASE_LOADER):
+        if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise ConfigError(f'line {event.start_mark.line + 1}: maps and lists nested '
+                                  f'deeper than {MAX_DEPTH} levels')
+        elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+            depth -= 1
+        elif isinstance(event, yaml.AliasEvent):
+            # An alias repeats a node: a few lines can expand to gigabytes.
+            raise ConfigError(f'line {event.start_mark.line + 1}: YAML aliases (*{event.anchor})'
+                              ' are not supported in parameter files')
+
+
 def read_sections(path: str | Path) -> list[Section]:
     """Return the node sections of a ROS parameter file, in file order.
 
@@ -147,13 +223,16 @@ def read_sections(path: str | Path) -> list[Section]:
     ------
     ConfigError
         If the file cannot be read or is not valid ROS parameter YAML (naming the
-        file and the section or key).
+        file and the section or key), or is over the limits (:data:`MAX_FILE_BYTES`,
+        :data:`MAX_DEPTH`, no aliases, no key twice in one map).
     """
     path = Path(path)
+    text = read_text(path)
     try:
-        doc = yaml.load(path.read_text(), Loader=_RosLoader)  # noqa: S506 - safe subclass
-    except OSError as exc:
-        raise ConfigError(f'cannot read parameter file {path}: {exc.strerror}') from None
+        _check_structure(text)
+        doc = yaml.load(text, Loader=_RosLoader)  # noqa: S506 - safe subclass
+    except ConfigError as exc:
+        raise ConfigError(f'{path}: {exc}') from None
     except yaml.YAMLError as exc:
         raise ConfigError(f'{path}: not valid YAML: {exc}') from None
     if not isinstance(doc, dict):
