@@ -25,7 +25,7 @@ from rosutil import (
 from std_msgs.msg import Float64MultiArray, String
 
 from pc_robust_ros.core import synthesize
-from pc_robust_ros.nodes.messages import LATCHED, msg_to_matrix
+from pc_robust_ros.nodes.messages import LATCHED, REQUESTS, msg_to_matrix
 from pc_robust_ros.params import read_parameters
 
 pytestmark = pytest.mark.ros
@@ -332,20 +332,20 @@ def test_busy_and_responsive_during_a_solve(ros, f16_yaml, tmp_path):
                  log_dir=tmp_path):
         from std_srvs.srv import Trigger
 
-        cli = client.create_client(Trigger, '/mc_synthesis/synthesize')
+        # 30 calls at once (the default service profile kept 10 and dropped the rest): one
+        # solves, every other is answered busy at once, and none goes unanswered.
+        cli = client.create_client(Trigger, '/mc_synthesis/synthesize', qos_profile=REQUESTS)
         assert cli.wait_for_service(timeout_sec=20)
-        first = cli.call_async(Trigger.Request())
-        time.sleep(0.3)
-        second = cli.call_async(Trigger.Request())
-        assert spin_until(client, second.done, 5)
-        assert not second.result().success and second.result().message.startswith('busy: ')
-        assert not first.done()
+        calls = [cli.call_async(Trigger.Request()) for _ in range(30)]
+        assert spin_until(client, lambda: sum(f.done() for f in calls) >= 29, 30), \
+            sum(f.done() for f in calls)
         # Parameters answer while the solve runs.
         t0 = time.monotonic()
         assert get_parameters(client, '/mc_synthesis', ['samples']) == [400]
         assert time.monotonic() - t0 < 2.0
-        assert spin_until(client, first.done, 120)
-        assert first.result().success, first.result().message
+        assert spin_until(client, lambda: all(f.done() for f in calls), 120)
+        answers = sorted(f.result().message[:6] for f in calls)
+        assert answers == ['busy: '] * 29 + ['optima'], answers
     client.destroy_node()
 
 

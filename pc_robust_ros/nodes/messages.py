@@ -21,8 +21,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from pc_robust_ros.params import Setting
 
-__all__ = ['LATCHED', 'VOLATILE', 'matrix_to_msg', 'msg_to_matrix', 'descriptor', 'plain',
-           'subscribe_latched_and_volatile']
+__all__ = ['LATCHED', 'VOLATILE', 'REQUESTS', 'matrix_to_msg', 'msg_to_matrix', 'descriptor',
+           'plain', 'subscribe_latched_and_volatile']
 
 #: Latched: a subscriber that joins late still receives the last message.
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
@@ -31,6 +31,12 @@ LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
 #: What ``ros2 topic pub`` and most publishers offer: reliable, volatile.
 VOLATILE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                       reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+#: The requests of a service that answers every call: none is dropped while the node is
+#: busy. The default service profile keeps 10: of 20 calls at once, 10-12 were answered
+#: and the rest never were.
+REQUESTS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
 

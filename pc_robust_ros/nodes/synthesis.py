@@ -38,7 +38,7 @@ from std_srvs.srv import Trigger
 from pc_robust_ros.core.names import Status
 from pc_robust_ros.params import SYNTHESIS_SETTINGS, check_synthesis_settings
 
-from .messages import LATCHED, matrix_to_msg
+from .messages import LATCHED, REQUESTS, matrix_to_msg
 from .parameters import NodeParameters, run_node
 from .solve_worker import SolvePool
 
@@ -66,7 +66,7 @@ class SynthesisNode(Node):
         self._report_pub = self.create_publisher(String, '~/report', LATCHED)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(Trigger, '~/synthesize', self._on_synthesize,
-                            callback_group=self._group)
+                            qos_profile=REQUESTS, callback_group=self._group)
         self.create_timer(1.0, self._publish_diagnostics, callback_group=self._diag_group)
         self._start_timer = None
         if start.settings['synthesize_on_start']:
