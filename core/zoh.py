@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import ModelError
 from .expm import expm_batched
 from .model import DependenceTerm, Structure
 
@@ -58,6 +59,11 @@ def zoh(A: FloatArray, B: FloatArray, T: float) -> tuple[FloatArray, FloatArray]
     A_d, B_d : numpy.ndarray
         The shapes of ``A`` and ``B``.
 
+    Raises
+    ------
+    ModelError
+        When ``e^{AT}`` overflows (a sample time far too long for the plant).
+
     Examples
     --------
     >>> Ad, Bd = zoh(np.array([[-1.0]]), np.array([[1.0]]), 0.5)
@@ -76,7 +82,13 @@ def zoh(A: FloatArray, B: FloatArray, T: float) -> tuple[FloatArray, FloatArray]
         M = np.zeros((min(ZOH_CHUNK, q - i), n + m, n + m))
         M[:, :n, :n] = A[i:i + ZOH_CHUNK] * T
         M[:, :n, n:] = B[i:i + ZOH_CHUNK] * T
-        E = expm_batched(M)
+        with np.errstate(over='ignore', invalid='ignore'):
+            E = expm_batched(M)
+        if not np.all(np.isfinite(E)):
+            # Left to the solvers, this surfaced as 'Array must not contain infs or NaNs'.
+            raise ModelError(f'sample_time {T:g} s is too long for this plant: the zero-order '
+                             f'hold e^(A T) overflows (max |A T| entry '
+                             f'{float(np.abs(M).max()):.3g}); use a shorter sample time')
         Ad[i:i + ZOH_CHUNK] = E[:, :n, :n]
         Bd[i:i + ZOH_CHUNK] = E[:, :n, n:]
     return (Ad[0], Bd[0]) if single else (Ad, Bd)
