@@ -35,8 +35,8 @@ def test_model_json(f16_yaml):
 
 
 @pytest.mark.parametrize(('args', 'fragment'), [
-    (['model', '--order', 'x'], "argument --order: invalid int value: 'x'"),
-    (['model', '--order', '-1'], 'order must be an integer >= 0'),
+    (['model', '--order', 'x'], "argument --order: order must be an integer, got 'x'"),
+    (['model', '--order', '-1'], 'argument --order: order must be >= 0, got -1'),
     (['model', '--params', '/nonexistent.yaml'], 'cannot read parameter file'),
     (['model', '--truncation', 'sparse'], 'invalid choice'),
     (['nosuch'], 'invalid choice'),

@@ -130,3 +130,46 @@ def test_a_conflict_at_start_up_is_one_line_and_exit_2(f16_yaml):
     assert (r.returncode, r.stderr) == (2, (
         'synthesis_node: error: method pc_lower_bound is a discrete-time design: give '
         'sample_time > 0 or a discrete-time model\n'))
+
+
+def hostile_files(tmp_path, f16_yaml):
+    """Model files that took a running node down, or that it read for a minute: (file,
+    words of the refusal)."""
+    text = f16_yaml.read_text()
+    deep = 'a:\n' + ''.join(' ' * (i + 1) + f'k{i}:\n' for i in range(1000)) + ' ' * 1001 + '1\n'
+    A = "'" + '(' * 200 + 'd' + ')' * 200 + "'"
+    files = {
+        'random.yaml': (bytes(range(256)) * 64, 'is not UTF-8 text: byte 0x80 on line 2'),
+        'latin1.yaml': (('# caf\xe9\n' + text).encode('latin-1'),
+                        'is not UTF-8 text: byte 0xe9 on line 1'),
+        'deep.yaml': (deep.encode(), 'maps and lists nested deeper than 32 levels'),
+        'parens.yaml': (text.replace("'-7.2748*(1 + 0.4*d)'", A).encode(),
+                        'nested deeper than 50 levels'),
+        'bomb.yaml': (b'/**:\n  ros__parameters:\n    a: &a [x, x]\n    b: &b [*a, *a]\n',
+                      'YAML aliases (*a) are not supported'),
+        'big.yaml': (b'#' * (3 * 2**20), 'more than the limit of 2,097,152'),
+        'twice.yaml': (text.replace('      R: [', '      R: [1.0, 0.0, 0.0, 1.0]\n      R: [')
+                       .encode(), "key 'R' is given twice in one map"),
+    }
+    out = []
+    for name, (data, reason) in files.items():
+        (tmp_path / name).write_bytes(data)
+        out.append((str(tmp_path / name), reason))
+    out.append(('/dev/zero', 'not a regular file'))
+    out.append((str(tmp_path), 'it is a directory'))
+    return out
+
+
+def test_a_hostile_model_file_is_refused_and_the_node_goes_on(ros, f16_yaml, tmp_path):
+    client = rclpy.create_node('hostile_client')
+    with running('synthesis_node', '--ros-args', '--params-file', str(f16_yaml),
+                 log_dir=tmp_path) as proc:
+        before = get_parameters(client, '/pc_synthesis', ['model.A', 'model_file'])
+        for path, reason in hostile_files(tmp_path, f16_yaml):
+            (r,) = set_parameters(client, '/pc_synthesis', {'model_file': path})
+            assert not r.successful and reason in r.reason and path in r.reason, \
+                (path, r.reason)
+            assert proc.poll() is None, path
+            assert get_parameters(client, '/pc_synthesis', ['model.A', 'model_file']) == before
+    assert proc.returncode == 0
+    client.destroy_node()

@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn
@@ -15,6 +17,7 @@ from typing import Any, NoReturn
 from pc_robust_ros.core import PcRobustError, UncertainModel
 from pc_robust_ros.params import (
     ConfigError,
+    Setting,
     default_params_file,
     default_settings_file,
     model_from_parameters,
@@ -25,7 +28,8 @@ from pc_robust_ros.params import (
 from pc_robust_ros.params.ros_yaml import applies
 
 __all__ = ['EXIT_BAD_INPUT', 'UsageError', 'Parser', 'params_arg', 'json_arg', 'params_files',
-           'params_file', 'FileParameters', 'read_files', 'print_json']
+           'params_file', 'FileParameters', 'read_files', 'print_json', 'setting_type',
+           'number']
 
 EXIT_BAD_INPUT = 2
 
@@ -39,6 +43,40 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:  # noqa: D102 - argparse's
         self.exit(EXIT_BAD_INPUT, f'{self.prog}: error: {message}\n')
+
+
+def setting_type(setting: Setting) -> Callable[[str], Any]:
+    """Return an argparse ``type`` that checks a flag as the node checks its parameter.
+
+    One owner per value: the flag is the :class:`Setting` of the parameter table, with
+    its range and its message (``--order 5000``: ``order must be <= 60``).
+    """
+    def parse(text: str) -> Any:
+        try:
+            return setting.check(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = setting.type
+    return parse
+
+
+def number(low: float | None = None, *, above: bool = False) -> Callable[[str], float]:
+    """Return an argparse ``type``: a finite number, at least ``low`` (above it: ``above``)."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f'expected a finite number, got {text!r}')
+        if low is not None and (value <= low if above else value < low):
+            raise argparse.ArgumentTypeError(f'must be {">" if above else ">="} {low:g}, got '
+                                             f'{text}')
+        return value
+
+    parse.__name__ = 'number'
+    return parse
 
 
 def params_arg(p: argparse.ArgumentParser, node: bool = True) -> None:
@@ -85,8 +123,18 @@ class FileParameters:
         return ' + '.join(f.name for f in self.files)
 
     def model(self) -> UncertainModel:
-        """Return the model (that of ``model_file``, when the parameters name one)."""
-        return model_from_parameters(resolved_model_parameters(self.parameters, self.node))
+        """Return the model (that of ``model_file``, when the parameters name one).
+
+        Raises
+        ------
+        ConfigError
+            Naming the files and the field.
+        """
+        try:
+            return model_from_parameters(resolved_model_parameters(self.parameters, self.node))
+        except ConfigError as exc:
+            where = ', '.join(map(str, self.files))
+            raise ConfigError(str(exc) if where in str(exc) else f'{where}: {exc}') from None
 
 
 def read_files(args: argparse.Namespace) -> FileParameters:

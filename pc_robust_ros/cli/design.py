@@ -16,7 +16,15 @@ from pc_robust_ros.params import (
     resolve_settings,
 )
 
-from .common import FileParameters, UsageError, json_arg, params_arg, print_json, read_files
+from .common import (
+    FileParameters,
+    UsageError,
+    json_arg,
+    params_arg,
+    print_json,
+    read_files,
+    setting_type,
+)
 
 __all__ = ['add_synthesize_arguments', 'add_analyze_arguments', 'run_synthesize',
            'run_analyze', 'print_result', 'read_gain']
@@ -37,19 +45,23 @@ _SYNTH_FLAGS = {
 def _design_args(p: argparse.ArgumentParser, theorem: bool = True) -> None:
     tab = {s.name: s for s in SYNTHESIS_SETTINGS}
     p.add_argument('--method', choices=tab['method'].choices, help=tab['method'].description)
-    p.add_argument('--order', type=int, help=tab['order'].description)
+    p.add_argument('--order', type=setting_type(tab['order']),
+                   help=tab['order'].description)
     p.add_argument('--truncation', choices=tab['truncation'].choices,
                    help=tab['truncation'].description)
-    p.add_argument('--samples', type=int, help=tab['samples'].description)
-    p.add_argument('--seed', type=int, help=tab['seed'].description)
+    p.add_argument('--samples', type=setting_type(tab['samples']),
+                   help=tab['samples'].description)
+    p.add_argument('--seed', type=setting_type(tab['seed']),
+                   help=tab['seed'].description)
     p.add_argument('--formulation', choices=tab['formulation'].choices,
                    help=tab['formulation'].description)
     p.add_argument('--no-reduce', dest='reduce', action='store_const', const=False,
                    default=None, help='impose the LMI at every node or sample (no hull reduction)')
     p.add_argument('--solver', metavar='{auto,clarabel,cvxopt,cvxpy:NAME}',
                    help=tab['solver'].description)
-    p.add_argument('--scenario-beta', type=float, help=tab['scenario_beta'].description)
-    p.add_argument('--sample-time', type=float, metavar='T',
+    p.add_argument('--scenario-beta', type=setting_type(tab['scenario_beta']),
+                   help=tab['scenario_beta'].description)
+    p.add_argument('--sample-time', type=setting_type(tab['sample_time']), metavar='T',
                    help=tab['sample_time'].description)
     if theorem:
         p.add_argument('--coverage', type=float, metavar='C', help=tab['coverage'].description)
@@ -61,10 +73,12 @@ def _design_args(p: argparse.ArgumentParser, theorem: bool = True) -> None:
         p.add_argument('--objective', choices=tab['objective'].choices,
                        help=tab['objective'].description)
         p.add_argument('--theorem', type=int, choices=(2, 3), help=tab['theorem'].description)
-        p.add_argument('--decay-rate', type=float, help=tab['decay_rate'].description)
+        p.add_argument('--decay-rate', type=setting_type(tab['decay_rate']),
+                       help=tab['decay_rate'].description)
         p.add_argument('--maximize-decay', action='store_const', const=True, default=None,
                        help=tab['maximize_decay'].description)
-        p.add_argument('--cost-bound', type=float, help=tab['cost_bound'].description)
+        p.add_argument('--cost-bound', type=setting_type(tab['cost_bound']),
+                       help=tab['cost_bound'].description)
 
 
 def _settings(args: argparse.Namespace) -> tuple[Any, dict[str, Any], FileParameters]:

@@ -8,8 +8,9 @@ from typing import Any
 
 from pc_robust_ros.core import galerkin, generate_expansion
 from pc_robust_ros.core.names import Truncation
+from pc_robust_ros.params import SYNTHESIS_SETTINGS
 
-from .common import FileParameters, json_arg, params_arg, print_json, read_files
+from .common import FileParameters, json_arg, params_arg, print_json, read_files, setting_type
 
 __all__ = ['add_arguments', 'run', 'model_report']
 
@@ -79,7 +80,9 @@ def _print_model_report(r: dict[str, Any]) -> None:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Add the options of ``pc-robust model``."""
     params_arg(p)
-    p.add_argument('--order', type=int, default=5, help='polynomial-chaos order (default 5)')
+    order = next(s for s in SYNTHESIS_SETTINGS if s.name == 'order')
+    p.add_argument('--order', type=setting_type(order), default=5,
+                   help=f'polynomial-chaos order, {order.low:g} to {order.high:g} (default 5)')
     p.add_argument('--truncation', choices=Truncation.values(), default=Truncation.TOTAL.value,
                    help='basis truncation (default total)')
     json_arg(p)

@@ -18,25 +18,27 @@ from pathlib import Path
 from pc_robust_ros.nodes.replay import WINDOW_BYTES
 from pc_robust_ros.runs import RunReader
 
+from .common import number
+
 __all__ = ['add_arguments', 'run']
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Add the options of ``pc-robust replay``."""
     p.add_argument('run', metavar='RUN', type=Path, help='a run directory or its .mcap file')
-    p.add_argument('--rate', type=float, default=1.0,
+    p.add_argument('--rate', type=number(0.0), default=1.0,
                    help='speed factor on the recorded timing (default 1; 0: as fast as '
                         'possible)')
     p.add_argument('--topics', nargs='+', metavar='TOPIC', default=None,
                    help='replay only these topics (default: all)')
     p.add_argument('--loop', action='store_true', help='start again at the end, until Ctrl-C')
-    p.add_argument('--delay', type=float, default=1.0,
+    p.add_argument('--delay', type=number(0.0), default=1.0,
                    help='seconds to wait after creating the publishers, so that subscribers '
                         'discover them (default 1)')
-    p.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='SECONDS',
+    p.add_argument('--wait-for-subscribers', type=number(0.0), default=0.0, metavar='SECONDS',
                    help='before starting, wait up to SECONDS until every replayed topic has '
                         'a subscriber (default 0: do not wait)')
-    p.add_argument('--ack-timeout', type=float, default=10.0, metavar='SECONDS',
+    p.add_argument('--ack-timeout', type=number(0.0, above=True), default=10.0, metavar='SECONDS',
                    help='how long a reliable subscriber may take to acknowledge the messages '
                         f'in flight (at most {WINDOW_BYTES // 2**20} MB per topic) before the '
                         'replay stops waiting for it (default 10)')
@@ -48,12 +50,10 @@ def run(args: argparse.Namespace) -> int:
     Raises
     ------
     ValueError
-        On a negative rate, a topic that is not in the run, or a run without messages.
+        On a topic that is not in the run, or a run without messages.
     RunLogError
         If the run cannot be read.
     """
-    if args.rate < 0:
-        raise ValueError(f'--rate must be >= 0, got {args.rate}')
     reader = RunReader(args.run)
     for w in reader.warnings:
         print(f'pc-robust replay: warning: {w}', file=sys.stderr)

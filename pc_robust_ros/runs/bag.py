@@ -7,6 +7,7 @@ rosbags and :class:`~pc_robust_ros.runs.reader.RunReader`. The run writer and
 
 from __future__ import annotations
 
+import errno
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -81,20 +82,27 @@ def write_metadata_yaml(directory: Path, info: Mapping[str, Any]) -> Path:
     Raises
     ------
     OSError
-        If writing fails (the previous file, if any, is left as it was).
+        If ``metadata.yaml`` is a directory or cannot be written (the previous file, if
+        any, is left as it was, and no temporary file is left behind).
     """
     text = yaml.safe_dump({'rosbag2_bagfile_information': dict(info)}, sort_keys=False,
                           default_flow_style=False)
     final = directory / METADATA_FILE
+    if final.is_dir():
+        raise IsADirectoryError(errno.EISDIR, 'it is a directory', str(final))
     tmp = directory / f'.{METADATA_FILE}.tmp'
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     try:
-        view = memoryview(text.encode())
-        while view.nbytes:
-            view = view[os.write(fd, view):]
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-    os.replace(tmp, final)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            view = memoryview(text.encode())
+            while view.nbytes:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, final)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
     fsync_directory(directory)
     return final

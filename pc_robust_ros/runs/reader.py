@@ -238,6 +238,11 @@ class RunReader:
                 info = doc['rosbag2_bagfile_information']
                 files = [str(f) for f in info['relative_file_paths']]
                 self.bag_metadata = info
+            except UnicodeDecodeError as exc:
+                self._note('bag_metadata', f'{meta} is not UTF-8 text (byte '
+                                           f'0x{exc.object[exc.start]:02x} at offset '
+                                           f'{exc.start}); using the .mcap file of the '
+                                           'directory')
             except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
                 self._note('bag_metadata', f'{METADATA_FILE} is unreadable ({exc}); using the '
                                            '.mcap file of the directory')
@@ -326,6 +331,10 @@ class RunReader:
         found = {t.name: (t.type, t.count) for t in self.topics.values()}
         if listed != found:
             self._note('bag_metadata', f'{METADATA_FILE} lists {listed}, the file holds {found}')
+        count = info.get('message_count')
+        if count != self.message_count:
+            self._note('bag_metadata', f'{METADATA_FILE} says message_count {count!r}, the '
+                                       f'file holds {self.message_count} messages')
 
     def _note(self, kind: str, text: str) -> None:
         self.notes.append(Note(kind, text))

@@ -120,6 +120,14 @@ def _metadata_info(reader: RunReader, directory: Path, file_name: str) -> dict[s
                         _custom_data(reader, directory))
 
 
+def _write_metadata(directory: Path, info: dict[str, Any]) -> None:
+    try:
+        write_metadata_yaml(directory, info)
+    except OSError as exc:
+        raise RunLogError(directory / METADATA_FILE,
+                          f'cannot be written: {exc.strerror or exc}') from None
+
+
 def _write(reader: RunReader, target: Path, record: dict[str, str]) -> None:
     """Write every message and record of ``reader`` to a new MCAP file ``target``."""
     with open(target, 'xb') as f:
@@ -194,7 +202,7 @@ def reindex(path: str | os.PathLike[str], *, keep_original: bool = True,
         if reader.bag_metadata is not None and not mismatch:
             return ReindexResult(directory, mcap, 'complete', reader.message_count,
                                  reader.chunks, size, size, None, None)
-        write_metadata_yaml(directory, _metadata_info(reader, directory, mcap.name))
+        _write_metadata(directory, _metadata_info(reader, directory, mcap.name))
         return ReindexResult(directory, mcap, 'metadata', reader.message_count, reader.chunks,
                              size, size, None, None)
     damage = reader.damage
@@ -223,7 +231,7 @@ def reindex(path: str | os.PathLike[str], *, keep_original: bool = True,
         tmp.unlink(missing_ok=True)
         raise
     rebuilt = RunReader(mcap)
-    write_metadata_yaml(directory, _metadata_info(rebuilt, directory, mcap.name))
+    _write_metadata(directory, _metadata_info(rebuilt, directory, mcap.name))
     kept: Path | None = original
     if not keep_original:
         original.unlink()
