@@ -17,6 +17,7 @@ VERSION = re.search(
 # Executables that `ros2 run pc_robust_ros <exe>` must find in lib/<package>/.
 EXECUTABLES = {
     'synthesis_node': 'pc_robust_ros.nodes.executables:synthesis_node',
+    'synthesis_lifecycle_node': 'pc_robust_ros.nodes.executables:synthesis_lifecycle_node',
     'f16_sim_node': 'pc_robust_ros.nodes.executables:f16_sim_node',
     'pc-robust': 'pc_robust_ros.cli:main',
 }

@@ -8,7 +8,7 @@ from pathlib import Path
 
 PACKAGE = 'pc_robust_ros'
 PREFIX = Path(sys.prefix)
-EXECUTABLES = ['synthesis_node', 'f16_sim_node', 'pc-robust']
+EXECUTABLES = ['synthesis_node', 'synthesis_lifecycle_node', 'f16_sim_node', 'pc-robust']
 
 
 def test_package_is_found_through_the_ament_index():

@@ -16,13 +16,13 @@ import faulthandler
 import importlib
 import signal
 
-__all__ = ['synthesis_node', 'f16_sim_node']
+__all__ = ['synthesis_node', 'synthesis_lifecycle_node', 'f16_sim_node']
 
 
-def _run(module: str) -> int:
+def _run(module: str, main: str = 'main') -> int:
     faulthandler.register(signal.SIGUSR1, all_threads=True, chain=False)
     try:
-        return int(importlib.import_module(module).main())
+        return int(getattr(importlib.import_module(module), main)())
     except KeyboardInterrupt:
         return 0
 
@@ -30,6 +30,11 @@ def _run(module: str) -> int:
 def synthesis_node() -> int:
     """Run :mod:`pc_robust_ros.nodes.synthesis`."""
     return _run('pc_robust_ros.nodes.synthesis')
+
+
+def synthesis_lifecycle_node() -> int:
+    """Run the managed synthesis node of :mod:`pc_robust_ros.nodes.synthesis`."""
+    return _run('pc_robust_ros.nodes.synthesis', 'lifecycle_main')
 
 
 def f16_sim_node() -> int:

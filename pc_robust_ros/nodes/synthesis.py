@@ -31,51 +31,75 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from pc_robust_ros.core.names import Status
-from pc_robust_ros.params import SYNTHESIS_SETTINGS, check_synthesis_settings
+from pc_robust_ros.params import SYNTHESIS_SETTINGS, ConfigError, check_synthesis_settings
 
 from .messages import LATCHED, REQUESTS, matrix_to_msg
 from .parameters import NodeParameters, run_node
 from .solve_worker import SolvePool
 
-__all__ = ['SynthesisNode', 'main']
+__all__ = ['SynthesisNode', 'SynthesisLifecycleNode', 'main', 'lifecycle_main']
 
-class SynthesisNode(Node):
-    """PC/MC/worst-case EMS synthesis as a ROS 2 node (default name ``pc_synthesis``)."""
+class _Synthesis:
+    """What both synthesis nodes do: the worker, the latched gain and report, the service.
 
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__('pc_synthesis', **kwargs)
-        self._params = NodeParameters(self, SYNTHESIS_SETTINGS, rules=check_synthesis_settings)
-        start = self._params.snapshot()
+    The plain node opens all of it at once; the managed node opens it in steps, as its
+    lifecycle transitions ask (:class:`SynthesisLifecycleNode`).
+    """
 
+    _params: NodeParameters
+
+    def _open(self: Any, create_publisher: Any) -> None:
+        """Start the worker and create the publishers (configure)."""
         self._busy = threading.Lock()
         self._state_lock = threading.Lock()
         self._last: dict[str, Any] | None = None
         self._last_gain: np.ndarray | None = None
+        self._last_report: String | None = None
         self._gain_model: dict[str, Any] | None = None
         self._closing = False
+        self._publishing = False
         self._pool = SolvePool()
-
         self._group = ReentrantCallbackGroup()
         self._diag_group = MutuallyExclusiveCallbackGroup()
-        self._gain_pub = self.create_publisher(Float64MultiArray, '~/gain', LATCHED)
-        self._report_pub = self.create_publisher(String, '~/report', LATCHED)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_service(Trigger, '~/synthesize', self._on_synthesize,
-                            qos_profile=REQUESTS, callback_group=self._group)
-        self.create_timer(1.0, self._publish_diagnostics, callback_group=self._diag_group)
-        self._start_timer = None
-        if start.settings['synthesize_on_start']:
+        self._gain_pub = create_publisher(Float64MultiArray, '~/gain', LATCHED)
+        self._report_pub = create_publisher(String, '~/report', LATCHED)
+        self._diag_pub = create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._service = self._diag_timer = self._start_timer = None
+
+    def _open_service(self: Any) -> None:
+        """Open ``~/synthesize``, publish, start the diagnostics (activate)."""
+        self._publishing = True
+        self._service = self.create_service(Trigger, '~/synthesize', self._on_synthesize,
+                                            qos_profile=REQUESTS, callback_group=self._group)
+        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics,
+                                             callback_group=self._diag_group)
+        if self._params.snapshot().settings['synthesize_on_start']:
             self._start_timer = self.create_timer(0.0, self._synthesize_on_start,
                                                   callback_group=self._group)
-        m = start.model
+
+    def _close_service(self: Any) -> None:
+        """Close ``~/synthesize`` and stop publishing (deactivate)."""
+        self._publishing = False
+        for name, destroy in (('_service', self.destroy_service),
+                              ('_diag_timer', self.destroy_timer),
+                              ('_start_timer', self.destroy_timer)):
+            entity = getattr(self, name)
+            if entity is not None:
+                destroy(entity)
+                setattr(self, name, None)
+
+    def _ready(self: Any, what: str) -> None:
+        now = self._params.snapshot()
+        m = now.model
         self.get_logger().info(
-            f'ready: model {m.hash} ({m.n} states, {m.m} inputs, {m.d} random parameters), '
-            f'method {start.settings["method"]}')
+            f'{what}: model {m.hash} ({m.n} states, {m.m} inputs, {m.d} random parameters), '
+            f'method {now.settings["method"]}')
 
     # -- synthesis ---------------------------------------------------------------
     def _synthesize_on_start(self) -> None:
@@ -116,6 +140,9 @@ class SynthesisNode(Node):
             wall = time.perf_counter() - t0
             if self._closing:
                 return False, 'shutting down: the result was not published'
+            if not self._publishing:
+                return False, 'inactive: the node was deactivated during the solve; nothing ' \
+                              'published'
             ok = result.get('status') == Status.OPTIMAL and result.get('K') is not None
             report = dict(result)
             report['parameters'] = {**settings, **model_params}
@@ -134,7 +161,8 @@ class SynthesisNode(Node):
             # The model the latched gain was designed for: this one, or (after a refused
             # solve) an earlier one, never a half-applied change.
             report['gain_model'] = self._gain_model
-            self._report_pub.publish(String(data=json.dumps(report, allow_nan=False)))
+            self._last_report = String(data=json.dumps(report, allow_nan=False))
+            self._report_pub.publish(self._last_report)
             with self._state_lock:
                 self._last = report
             self._publish_diagnostics()
@@ -202,6 +230,90 @@ class SynthesisNode(Node):
         self._pool.close()
 
 
+class SynthesisNode(_Synthesis, Node):
+    """PC/MC/worst-case EMS synthesis as a ROS 2 node (default name ``pc_synthesis``)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('pc_synthesis', **kwargs)
+        self._params = NodeParameters(self, SYNTHESIS_SETTINGS, rules=check_synthesis_settings)
+        self._open(self.create_publisher)
+        self._open_service()
+        self._ready('ready')
+
+
+class SynthesisLifecycleNode(_Synthesis, LifecycleNode):
+    """The synthesis node as a managed (lifecycle) node, for launch systems and managers.
+
+    - unconfigured: the parameters are declared (``ros2 param set`` works), nothing else;
+    - configure: validate the parameters and build the model (a bad one fails the
+      transition, with the reason logged), start the solve worker;
+    - activate: open ``~/synthesize``, publish the latched gain (and
+      ``synthesize_on_start``); deactivate: close it and stop publishing;
+    - cleanup and shutdown: end the worker and release the publishers.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('pc_synthesis', **kwargs)
+        self._params = NodeParameters(self, SYNTHESIS_SETTINGS, rules=check_synthesis_settings,
+                                      load=False)
+        self._configured = False
+        self.get_logger().info('ready: unconfigured (configure, then activate)')
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Validate the parameters, build the model, start the worker."""
+        try:
+            self._params.load()
+        except (ConfigError, ValueError) as exc:
+            self.get_logger().error(f'configure failed: {str(exc).splitlines()[0]}')
+            return TransitionCallbackReturn.FAILURE
+        self._open(self.create_lifecycle_publisher)
+        self._configured = True
+        self._ready('configured')
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Publish the latched gain again and open ``~/synthesize``."""
+        ret = super().on_activate(state)  # the lifecycle publishers
+        if self._last_gain is not None and self._last_report is not None:
+            self._gain_pub.publish(matrix_to_msg(self._last_gain))
+            self._report_pub.publish(self._last_report)
+        self._open_service()
+        self.get_logger().info('active: ~/synthesize is open')
+        return ret
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Close ``~/synthesize``; publish nothing more."""
+        self._close_service()
+        self.get_logger().info('inactive: ~/synthesize is closed, nothing is published')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """End the worker and release the publishers."""
+        self._release()
+        self.get_logger().info('unconfigured: worker ended, publishers released')
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Release everything, from any state."""
+        self._release()
+        return super().on_shutdown(state)
+
+    def _release(self) -> None:
+        self._close_service()
+        if self._configured:
+            self._configured = False
+            self._closing = True
+            self._pool.close()
+            for pub in (self._gain_pub, self._report_pub, self._diag_pub):
+                self.destroy_lifecycle_publisher(pub)
+        self._params.unload()
+
+    def close(self) -> None:
+        """End the worker (a stop of the process, in whatever state)."""
+        if self._configured:
+            super().close()
+
+
 def _one_line(result: dict[str, Any]) -> str:
     status = result.get('status')
     if status == Status.OPTIMAL and result.get('trace_y') is not None:
@@ -220,6 +332,12 @@ def _one_line(result: dict[str, Any]) -> str:
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM; exit 0 on a clean stop, 2 on bad parameters."""
     return run_node(SynthesisNode, 'synthesis_node', num_threads=4, args=args)
+
+
+def lifecycle_main(args: list[str] | None = None) -> int:
+    """Run the managed node until SIGINT or SIGTERM (exit 0; 2 on unknown parameters)."""
+    return run_node(SynthesisLifecycleNode, 'synthesis_lifecycle_node', num_threads=4,
+                    args=args)
 
 
 if __name__ == '__main__':
