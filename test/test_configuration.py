@@ -274,6 +274,11 @@ class _Config:
         self.name = name
 
 
+class _Join:
+    def __init__(self, parts):
+        self.parts = parts
+
+
 def _launch(name, arguments):
     """Run a launch file against stand-ins; return the node commands launch_ros would run.
 
@@ -294,8 +299,10 @@ def _launch(name, arguments):
             made.append(self)
 
     fakes = {'launch': {'LaunchDescription': Rec}, 'launch.actions': {
-        'DeclareLaunchArgument': Rec, 'ExecuteProcess': Rec, 'TimerAction': Rec},
-        'launch.substitutions': {'LaunchConfiguration': _Config},
+        'DeclareLaunchArgument': Rec, 'ExecuteProcess': Rec, 'TimerAction': Rec,
+        'EmitEvent': Rec, 'LogInfo': Rec, 'OpaqueFunction': Rec, 'RegisterEventHandler': Rec},
+        'launch.event_handlers': {'OnProcessExit': Rec}, 'launch.events': {'Shutdown': Rec},
+        'launch.substitutions': {'LaunchConfiguration': _Config, 'PathJoinSubstitution': _Join},
         'launch_ros': {}, 'launch_ros.actions': {'Node': Rec}}
     saved = {k: sys.modules.get(k) for k in fakes}
     try:
@@ -319,10 +326,13 @@ def _launch(name, arguments):
     assert not unknown, f'{name} does not declare {unknown}'
 
     def value(x):
-        while isinstance(x, _Config):
+        while isinstance(x, (_Config, _Join)):
+            if isinstance(x, _Join):
+                return str(Path(*(str(value(p)) for p in x.parts)))
             x = arguments[x.name] if x.name in arguments else declared[x.name]['default_value']
         return x
 
+    _launch.made, _launch.value = made, value
     nodes, commands = [], []
     for r in made:
         if 'executable' in r.kwargs:
@@ -382,7 +392,7 @@ def test_demo_launch_arguments_reach_the_nodes(ros, f16_yaml, tmp_path):
                                                      'real_time_factor': '2.5',
                                                      '_tmp': str(tmp_path)})
     assert set(declared) == {'params_file', 'model_file', 'settings_file', 'runs',
-                             'real_time_factor', 'compare_after'}
+                             'real_time_factor', 'timeout'}
     from setup_names import executables
 
     from pc_robust_ros.cli.main import build_parser
@@ -391,16 +401,65 @@ def test_demo_launch_arguments_reach_the_nodes(ros, f16_yaml, tmp_path):
                                         'pcd_synthesis', 'f16_sim', 'f16_sim_zoh', 'cmd'}
     assert {Path(c[0]).name for n, c in commands if n != 'cmd'} <= set(executables())
     (compare,) = [c for n, c in commands if n == 'cmd']
-    assert compare[:4] == ['pc-robust', 'compare', '--latest', '5'] and compare[4] == str(runs)
+    # The report goes under runs:=, not ./runs/compare.
+    assert compare == ['pc-robust', 'compare', '--latest', '5', str(runs), '--out',
+                       str(runs / 'compare')]
     args = build_parser().parse_args(compare[1:])  # the command it runs takes those options
-    assert args.latest == 5 and args.runs == [runs]
+    assert args.latest == 5 and args.runs == [runs] and args.out == runs / 'compare'
     client = rclpy.create_node('demo_launch_client')
     (sim_cmd,) = [c for n, c in commands if n == 'f16_sim']
     (pc_cmd,) = [c for n, c in commands if n == 'pc_synthesis']
     with running(Path(sim_cmd[0]).name, *sim_cmd[1:], log_dir=tmp_path), \
             running(Path(pc_cmd[0]).name, *pc_cmd[1:], log_dir=tmp_path):
-        assert get_parameters(client, '/f16_sim', ['log_dir', 'real_time_factor', 'dt'],
-                              timeout=30) == [str(runs), 2.5, 0.05]
+        assert get_parameters(client, '/f16_sim', ['log_dir', 'real_time_factor', 'dt',
+                                                   'max_runs'],
+                              timeout=30) == [str(runs), 2.5, 0.05, 3]
         assert get_parameters(client, '/pc_synthesis', ['synthesize_on_start', 'method'],
                               timeout=30) == [True, 'pc']
     client.destroy_node()
+
+
+def test_demo_launch_compares_when_both_simulators_have_exited(tmp_path):
+    runs = tmp_path / 'runs'
+    _launch('f16_demo_launch', {'runs': str(runs), '_tmp': str(tmp_path)})
+    made, value = _launch.made, _launch.value
+    handlers = {}
+    for r in made:
+        if r.kwargs.get('target_action') is not None and 'executable' in \
+                r.kwargs['target_action'].kwargs:
+            handlers[r.kwargs['target_action'].kwargs['name']] = r.kwargs['on_exit']
+    assert set(handlers) == {'f16_sim', 'f16_sim_zoh'}
+    (timer,) = [r for r in made if 'period' in r.kwargs]
+    assert value(timer.kwargs['period']) == '300.0'
+    (on_timeout,) = [a.kwargs['function'] for a in timer.kwargs['actions']]
+
+    class Exit:
+        def __init__(self, returncode):
+            self.returncode = returncode
+
+    def text(actions):
+        return ' '.join(''.join(str(value(m)) for m in (a.kwargs['msg'] if isinstance(
+            a.kwargs['msg'], list) else [a.kwargs['msg']])) for a in actions if 'msg' in
+            a.kwargs)
+
+    # One simulator done: the launch waits, and a time-out now names the one missing.
+    first = handlers['f16_sim'](Exit(0), None)
+    assert text(first) == 'f16_sim has logged its runs; waiting for f16_sim_zoh (2 runs)'
+    late = on_timeout(None)
+    assert text(late) == 'timeout after 300.0 s: f16_sim_zoh (2 runs) not finished; no ' \
+                         'comparison'
+    assert any(a.kwargs.get('event') is not None for a in late)  # a Shutdown
+    # The second: the comparison starts, and a time-out after it does nothing.
+    second = handlers['f16_sim_zoh'](Exit(0), None)
+    (compare,) = [a for a in second if 'cmd' in a.kwargs]
+    assert [str(value(c)) for c in compare.kwargs['cmd']][:4] == ['pc-robust', 'compare',
+                                                                  '--latest', '5']
+    assert on_timeout(None) == []
+    # A simulator that fails ends the launch, with no comparison.
+    _launch('f16_demo_launch', {'runs': str(runs), '_tmp': str(tmp_path)})
+    made = _launch.made
+    (h,) = [r.kwargs['on_exit'] for r in made if r.kwargs.get('target_action') is not None
+            and r.kwargs['target_action'].kwargs.get('name') == 'f16_sim_zoh']
+    failed = h(Exit(2), None)
+    assert not any('cmd' in a.kwargs for a in failed)
+    assert 'f16_sim_zoh exited with code 2: no comparison' in text(failed)

@@ -86,3 +86,25 @@ def test_ctrl_c_right_at_ready_never_prints_noise(f16_yaml, tmp_path):
             assert proc.wait(timeout=30) == 0, log.read_text()
         noise, text = quiet(log)
         assert noise == [], text
+
+
+def test_a_simulator_with_max_runs_exits_by_itself_after_its_runs(f16_yaml, tmp_path):
+    # What the demo launch waits for (OnProcessExit), instead of a timer.
+    runs = tmp_path / 'runs'
+    sim_log, syn_log = tmp_path / 'sim.log', tmp_path / 'syn.log'
+    sim = ['-p', f'log_dir:={runs}', '-p', 'real_time_factor:=0.0', '-p', 'samples:=20',
+           '-p', 'duration:=1.0', '-p', 'max_runs:=1', '-p',
+           "gain_topics:=['/pc_synthesis/gain']"]
+    with process_group(BIN / 'f16_sim_node', '--ros-args', '--params-file', f16_yaml, *sim,
+                       log=sim_log) as sim_proc, \
+            process_group(BIN / 'synthesis_node', '--ros-args', '--params-file', f16_yaml,
+                          '-p', 'synthesize_on_start:=true', log=syn_log) as syn_proc:
+        assert sim_proc.wait(timeout=120) == 0, sim_log.read_text()
+        os.killpg(syn_proc.pid, signal.SIGINT)
+        assert syn_proc.wait(timeout=30) == 0
+    text = sim_log.read_text()
+    assert 'max_runs: 1 runs done, exiting' in text, text
+    noise, _ = quiet(sim_log)
+    assert noise == []
+    (run_dir,) = [p for p in runs.iterdir() if p.is_dir()]
+    assert (run_dir / 'metadata.yaml').is_file()

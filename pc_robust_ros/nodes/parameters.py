@@ -291,8 +291,9 @@ def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
     """Spin a node until SIGINT or SIGTERM; the ``main()`` of every executable.
 
     ``make_node`` builds the node (a node with a ``close()`` method that stops its
-    work). Bad start-up parameters end with one line on stderr and exit code 2; a
-    clean stop exits 0. Once the node's own work is closed, a teardown that takes
+    work, and optionally an ``exit_event`` it sets to end the process with code 0).
+    Bad start-up parameters end with one line on stderr and exit code 2; a clean stop
+    exits 0. Once the node's own work is closed, a teardown that takes
     longer than ``TEARDOWN_S`` prints the stacks and exits 1.
 
     The signals are ours, not rclpy's: rclpy's handler shuts the context down at
@@ -346,6 +347,11 @@ def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
 
         spinner = threading.Thread(target=spin, name=f'{prog}-executor', daemon=True)
         spinner.start()
+        done = getattr(node, 'exit_event', None)
+        if done is not None:
+            # A node that ends by itself (the simulator after max_runs) sets its exit_event.
+            threading.Thread(target=lambda: (done.wait(), stop.set()), daemon=True,
+                             name=f'{prog}-exit').start()
         stop.wait()
         # Stop the node's own work first, while the context still stands (its last log
         # lines reach rosout), let running callbacks return, then tear down.

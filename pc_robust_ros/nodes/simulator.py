@@ -115,6 +115,8 @@ class SimulatorNode(Node):
         self._last_run: dict[str, Any] | None = None
         self._log_error: str | None = None
         self._rejected: str | None = None
+        #: Set once max_runs runs are done: run_node then stops the node, exit code 0.
+        self.exit_event = threading.Event()
 
         self._states_pub = self.create_publisher(Float64MultiArray, '~/states', STATES_QOS)
         self._inputs_pub = self.create_publisher(Float64MultiArray, '~/inputs', STATES_QOS)
@@ -368,6 +370,10 @@ class SimulatorNode(Node):
             f'{100 * summary["stable_fraction"]:.1f}% of plants '
             f'stable, {summary["diverged"]} diverged' + (f', logged to {path}' if path else ''))
         self._publish_diagnostics()
+        limit = settings['max_runs']
+        if limit and self._runs_done >= limit:
+            self.get_logger().info(f'max_runs: {self._runs_done} runs done, exiting')
+            self.exit_event.set()
 
     def _run_steps(self, run: _Run, report_text: str | None, sim: BatchSimulator,
                    settings: dict[str, Any], info: dict[str, Any], steps: int, write: Any,

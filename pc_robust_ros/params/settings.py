@@ -246,6 +246,8 @@ SIM_SETTINGS: tuple[Setting, ...] = (
     Setting('divergence', 'double', 1e6, 'a plant diverges when |x| exceeds this multiple '
             'of |x0|', low=1.0 + 1e-12, high=1e300),
     Setting('log_dir', 'string', 'runs', 'directory of the MCAP run logs ("" disables logging)'),
+    Setting('max_runs', 'integer', 0, 'exit (code 0) once this many runs are logged, so that '
+            'a launch can act on the exit (0: run until stopped)', low=0, high=1_000_000),
 )
 
 
