@@ -173,3 +173,72 @@ def test_a_hostile_model_file_is_refused_and_the_node_goes_on(ros, f16_yaml, tmp
             assert get_parameters(client, '/pc_synthesis', ['model.A', 'model_file']) == before
     assert proc.returncode == 0
     client.destroy_node()
+
+
+def _overrides(args):
+    """What rcl gives a node named pc_synthesis for these arguments (rclpy, in-process)."""
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(args=['node', '--ros-args', *map(str, args)], context=ctx)
+    try:
+        node = rclpy.create_node('pc_synthesis', context=ctx)
+        out = {k: p.value for k, p in node._parameter_overrides.items()}
+        node.destroy_node()
+        return out
+    finally:
+        rclpy.shutdown(context=ctx)
+
+
+def test_the_precedence_rule_is_rcls_exactly(tmp_path, f16_yaml, nodes_yaml):
+    # The key that first appears later wins; -p is a /** entry; the same key again
+    # updates its first entry. Measured against rcl, and our reader agrees.
+    from pc_robust_ros.params.ros_yaml import command_line_sections, merge_sections
+
+    files = {'o_all': '/**', 'o_node': '/**/pc_synthesis', 'o_fq': '/pc_synthesis'}
+    for name, key in files.items():
+        (tmp_path / f'{name}.yaml').write_text(f'{key}:\n  ros__parameters:\n    order: 7\n')
+    F, N = ['--params-file', f16_yaml], ['--params-file', nodes_yaml]
+
+    def o(name):
+        return ['--params-file', tmp_path / f'{name}.yaml']
+
+    cases = [
+        (N + ['-p', 'order:=7'], 7),       # nodes.yaml has no /**: -p's /** comes after
+        (F + N + ['-p', 'order:=7'], 5),   # f16.yaml's /** came first: the node section wins
+        (['-p', 'order:=7'] + F + N, 5),
+        (F + N + ['-p', 'pc_synthesis:order:=7'], 7),  # a node key of its own, last
+        (F + N + o('o_all'), 5),           # /** again: its first place, before the node's
+        (F + N + o('o_node'), 7),          # the node's own key again: updated in place
+        (F + N + o('o_fq'), 7),            # a new key, last: the override that always works
+        (o('o_node') + F + N, 5),
+    ]
+    for args, order in cases:
+        assert _overrides(args)['order'] == order, args
+        merged = {}
+        for e in merge_sections(command_line_sections(['--ros-args', *map(str, args)])):
+            if e.key in ('/**', '/**/pc_synthesis', '/pc_synthesis'):
+                merged.update(e.parameters)
+        assert merged['order'] == order, args
+
+
+def test_a_value_rcl_would_drop_stops_the_node_with_the_reason(tmp_path, f16_yaml, nodes_yaml):
+    # nodes.yaml gives /**/f16_sim dt 0.05; a later file's 'abc' for the same section is
+    # dropped by rcl (as is 5.0 for an integer): the node ran with 0.05 without a word.
+    bad = tmp_path / 'override.yaml'
+    bad.write_text("/**/f16_sim:\n  ros__parameters:\n    dt: 'abc'\n")
+    args = ['--params-file', str(f16_yaml), '--params-file', str(nodes_yaml),
+            '--params-file', str(bad)]
+    r = subprocess.run([str(BIN / 'f16_sim_node'), '--ros-args', *args], capture_output=True,
+                       text=True, timeout=60)
+    assert (r.returncode, r.stderr) == (2, (
+        f"f16_sim_node: error: dt: 'abc' in {bad} (/**/f16_sim) is of another type than 0.05 "
+        f'in {nodes_yaml}, the same section: ROS drops it without a word and would run the '
+        'node with 0.05; write a value of the same type\n'))
+    # Duplicate keys in a --params-file: refused too (rcl keeps the last one silently).
+    dup = tmp_path / 'dup.yaml'
+    dup.write_text('/**:\n  ros__parameters:\n    order: 4\n    order: 6\n')
+    r = subprocess.run([str(BIN / 'synthesis_node'), '--ros-args', '--params-file',
+                        str(f16_yaml), '--params-file', str(dup)], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and "key 'order' is given twice in one map" in r.stderr, r.stderr

@@ -32,7 +32,9 @@ from pc_robust_ros.params import (
     MODEL_KEYS,
     ConfigError,
     Setting,
+    check_not_dropped,
     check_setting,
+    command_line_sections,
     default_params_file,
     is_ros_own,
     model_file_parameters,
@@ -175,6 +177,9 @@ class NodeParameters:
 
     def _declare(self) -> None:
         node = self.node
+        # rcl drops a value of another type than an earlier file's for the same section,
+        # without a word (measured): read the command line's files as rcl did, and refuse.
+        check_not_dropped(command_line_sections(sys.argv), node.get_fully_qualified_name())
         unknown = sorted(k for k in getattr(node, '_parameter_overrides', {})
                          if k not in MODEL_KEYS and k not in self.names and not is_ros_own(k))
         if unknown:

@@ -13,7 +13,16 @@ from .model_params import (
     model_parameters,
     resolved_model_parameters,
 )
-from .ros_yaml import ROS_OWN, WILDCARD, ConfigError, is_ros_own, read_parameters, read_sections
+from .ros_yaml import (
+    ROS_OWN,
+    WILDCARD,
+    ConfigError,
+    check_not_dropped,
+    command_line_sections,
+    is_ros_own,
+    read_parameters,
+    read_sections,
+)
 from .settings import (
     MAX_STEPS,
     MODEL_FILE_SETTING,
@@ -31,6 +40,7 @@ from .share import PACKAGE, default_params_file, default_settings_file, package_
 
 __all__ = [
     'ConfigError', 'WILDCARD', 'ROS_OWN', 'is_ros_own', 'read_parameters', 'read_sections',
+    'check_not_dropped', 'command_line_sections',
     'MODEL_KEYS', 'model_parameters', 'model_from_parameters', 'model_file_parameters',
     'resolved_model_parameters', 'load_model', 'PACKAGE', 'default_params_file',
     'default_settings_file', 'package_config', 'Setting', 'MODEL_FILE_SETTING', 'NODE_ONLY',

@@ -9,8 +9,9 @@ Node keys are matched as rcl matches them: a key is a fully qualified node name
 (``pc_synthesis`` means ``/pc_synthesis``, a node in the root namespace) in which
 ``*`` stands for one name token and ``**`` for any number, so ``/**`` is every node
 and ``/**/mc_synthesis`` a node named ``mc_synthesis`` in any namespace. Sections
-made of wildcards only apply first; sections that name the node override them,
-whatever their order (ROS behaviour: they also outrank ``-p`` overrides). A
+are merged as rcl merges them (:func:`merge_sections`): one entry per node key, in
+the order in which the keys first appear; the entries that match a node apply in that
+order, so the key that first appears later wins (``-p`` is a ``/**`` entry). A
 ``ros2 param dump`` file (``/pc_synthesis:`` or ``pc_synthesis:``) is a parameter
 file like any other; the parameters that belong to rclpy itself
 (:data:`ROS_OWN`, ``qos_overrides.*``) are dropped.
@@ -30,7 +31,8 @@ import yaml
 from pc_robust_ros.core.errors import PcRobustError
 
 __all__ = ['ConfigError', 'WILDCARD', 'ROS_OWN', 'MAX_FILE_BYTES', 'MAX_DEPTH', 'Section',
-           'read_text', 'read_sections', 'read_parameters', 'node_key_matches', 'applies',
+           'Entry', 'read_text', 'read_sections', 'read_parameters', 'merge_sections',
+           'check_not_dropped', 'command_line_sections', 'node_key_matches', 'applies',
            'is_ros_own', 'parse_ros_scalar']
 
 WILDCARD = '/**'
@@ -256,6 +258,44 @@ def read_sections(path: str | Path) -> list[Section]:
     return sections
 
 
+def command_line_sections(argv: Sequence[str]) -> list[Section]:
+    """Return the sections of a node's command line, in order: ``--params-file`` and ``-p``.
+
+    Only the ``--ros-args`` parts count. ``-p name:=value`` is a ``/**`` section;
+    ``-p node:name:=value`` one for that node.
+
+    Raises
+    ------
+    ConfigError
+        If a parameter file is not valid ROS parameter YAML (naming it).
+    """
+    out: list[Section] = []
+    ros, args = False, list(argv)
+    i = 0
+    while i < len(args):
+        a = args[i]
+        if a == '--ros-args':
+            ros = True
+        elif a == '--':
+            ros = False
+        elif ros and a == '--params-file' and i + 1 < len(args):
+            out.extend(read_sections(args[i + 1]))
+            i += 1
+        elif ros and a in ('-p', '--param') and i + 1 < len(args):
+            rule, _, text = args[i + 1].partition(':=')
+            node, _, name = rule.rpartition(':')
+            try:
+                value = yaml.load(text, Loader=_RosLoader)  # noqa: S506 - safe subclass
+                _ros_type(name, value)
+            except (yaml.YAMLError, ConfigError):
+                value = None
+            if value is not None:
+                out.append(Section(Path('-p'), node or WILDCARD, {name: value}))
+            i += 1
+        i += 1
+    return out
+
+
 def _fqn(node: str) -> str:
     return node if node.startswith('/') else '/' + node
 
@@ -286,16 +326,68 @@ def read_parameters(paths: str | Path | Sequence[str | Path], node: str | None =
     ConfigError
         If a file is not valid ROS parameter YAML.
     """
-    sections = _sections(paths)
     merged: dict[str, Any] = {}
-    for s in sections:
-        if s.wildcard and (node is None or applies(s.key, node, any_namespace)):
-            merged.update(s.parameters)
-    if node is not None:
-        for s in sections:
-            if not s.wildcard and applies(s.key, node, any_namespace):
-                merged.update(s.parameters)
+    for entry in merge_sections(_sections(paths)):
+        if node is None:
+            if entry.wildcard:
+                merged.update(entry.parameters)
+        elif applies(entry.key, node, any_namespace):
+            merged.update(entry.parameters)
     return merged
+
+
+@dataclass
+class Entry:
+    """One node key of rcl's merged parameters: where it first appeared, its values."""
+
+    key: str
+    parameters: dict[str, Any]
+    origin: dict[str, Path]
+    #: Values rcl drops: a later one of another ROS type than the one it keeps.
+    dropped: list[tuple[str, Any, Path, Any, Path]]
+
+    @property
+    def wildcard(self) -> bool:
+        """Return True when the key names no node (``/**``, ``/*``, ``/**/*``)."""
+        return all(t in ('*', '**') for t in _tokens(self.key))
+
+
+def merge_sections(sections: Sequence[Section]) -> list[Entry]:
+    """Merge node sections as rcl does: one entry per node key, in order of first appearance.
+
+    Measured with rcl (Jazzy) through rclpy's parameter overrides: a key that appears
+    again (in the same file or a later one) updates its first entry, and a node gets
+    the entries that match it in that order, so the key that *first appears* later
+    wins, whatever the order of the values. ``-p`` is a ``/**`` entry. A later value
+    of another ROS type than the one an entry holds (``order: 'five'`` after
+    ``order: 5``) is dropped by rcl without a word; :attr:`Entry.dropped` records it.
+    """
+    entries: dict[str, Entry] = {}
+    for s in sections:
+        key = _fqn(s.key)
+        e = entries.setdefault(key, Entry(key, {}, {}, []))
+        for name, value in s.parameters.items():
+            if name in e.parameters and _ros_type(name, value) != _ros_type(
+                    name, e.parameters[name]):
+                e.dropped.append((name, value, s.path, e.parameters[name], e.origin[name]))
+                continue
+            e.parameters[name] = value
+            e.origin[name] = s.path
+    return list(entries.values())
+
+
+def check_not_dropped(sections: Sequence[Section], node: str) -> None:
+    """Raise ConfigError when rcl drops a value for ``node`` (see :func:`merge_sections`).
+
+    ``node`` is the node's fully qualified name.
+    """
+    for e in merge_sections(sections):
+        if e.dropped and node_key_matches(e.key, node):
+            name, value, path, kept, origin = e.dropped[0]
+            raise ConfigError(
+                f'{name}: {value!r} in {path} ({e.key}) is of another type than {kept!r} in '
+                f'{origin}, the same section: ROS drops it without a word and would run '
+                f'the node with {kept!r}; write a value of the same type')
 
 
 def _sections(paths: str | Path | Sequence[str | Path]) -> list[Section]:
