@@ -237,7 +237,16 @@ def _solve_cvxpy(sdp: SDP, name: str, time_limit: float) -> SolveOutcome:
     prob = cp.Problem(cp.Minimize((sdp.c / cscale) @ x), cons)
     t0 = time.perf_counter()
     try:
-        prob.solve(solver=name, **CVXPY_OPTIONS.get(name, {}))
+        # cvxpy's solve in its three public steps, to see the solver's own answer: SCS
+        # takes SIGINT itself and answers 'interrupted', which cvxpy turns into a
+        # SolverError; the Ctrl-C was then lost and the design went on.
+        data, chain, inverse = prob.get_problem_data(solver=name)
+        raw = chain.solver.solve_via_data(data, False, False, CVXPY_OPTIONS.get(name, {}))
+        info = raw.get('info') if isinstance(raw, dict) else None
+        if isinstance(info, dict) and (info.get('status') == 'interrupted' or -5 in (
+                info.get('status_val'), info.get('statusVal'))):
+            raise KeyboardInterrupt
+        prob.unpack_results(raw, chain, inverse)
     except (cp.error.SolverError, ValueError, ArithmeticError) as exc:
         return SolveOutcome(Status.FAILED, None, f'cvxpy:{name}',
                             f'cvxpy:{name} raised {str(exc).splitlines()[0]}', 0,
