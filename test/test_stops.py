@@ -108,3 +108,38 @@ def test_a_simulator_with_max_runs_exits_by_itself_after_its_runs(f16_yaml, tmp_
     assert noise == []
     (run_dir,) = [p for p in runs.iterdir() if p.is_dir()]
     assert (run_dir / 'metadata.yaml').is_file()
+
+
+_SCS_CTRL_C = """
+import os, signal, sys, threading, time
+import cvxpy.reductions.solvers.conic_solvers.scs_conif as scs_conif
+solve = scs_conif.SCS.solve_via_data
+
+def ctrl_c_during_the_solve(self, *args, **kwargs):
+    # A Ctrl-C once SCS runs (it takes 7.6 s here): SCS takes SIGINT itself.
+    threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT)).start()
+    print('solving', flush=True)
+    return solve(self, *args, **kwargs)
+
+scs_conif.SCS.solve_via_data = ctrl_c_during_the_solve
+from pc_robust_ros.cli.main import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_ctrl_c_during_an_scs_solve_stops_the_command(tmp_path):
+    # SCS answered "Failure:interrupted", cvxpy made it a solver error, and the design
+    # went on for minutes.
+    import subprocess
+    import sys
+    import time
+
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, '-c', _SCS_CTRL_C, 'synthesize', '--method', 'mc',
+                        '--samples', '60', '--no-reduce', '--solver', 'cvxpy:SCS',
+                        '--no-worst-case-reference'], capture_output=True, text=True,
+                       timeout=120, cwd=tmp_path)
+    assert r.returncode == 130, (r.returncode, r.stdout, r.stderr)
+    assert r.stdout.startswith('solving') and 'status' not in r.stdout, r.stdout
+    assert 'Traceback' not in r.stderr, r.stderr
+    assert time.monotonic() - t0 < 30
