@@ -240,8 +240,10 @@ def _solve_cvxpy(sdp: SDP, name: str, time_limit: float) -> SolveOutcome:
         # cvxpy's solve in its three public steps, to see the solver's own answer: SCS
         # takes SIGINT itself and answers 'interrupted', which cvxpy turns into a
         # SolverError; the Ctrl-C was then lost and the design went on.
-        data, chain, inverse = prob.get_problem_data(solver=name)
-        raw = chain.solver.solve_via_data(data, False, False, CVXPY_OPTIONS.get(name, {}))
+        options = dict(CVXPY_OPTIONS.get(name, {}))
+        data, chain, inverse = prob.get_problem_data(solver=name, solver_opts=options)
+        raw = chain.solve_via_data(prob, data, warm_start=False, verbose=False,
+                                   solver_opts=options)
         info = raw.get('info') if isinstance(raw, dict) else None
         if isinstance(info, dict) and (info.get('status') == 'interrupted' or -5 in (
                 info.get('status_val'), info.get('statusVal'))):

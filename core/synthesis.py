@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import DesignError, SynthesisError
+from .errors import DesignError, PcRobustError, SynthesisError
 from .galerkin import GalerkinModel
 from .lower_bound import lower_bound_design
 from .model import UncertainModel
@@ -254,8 +254,8 @@ def check_design(model: UncertainModel, method: str = 'pc', *, order: int = 5,
         formulation_ = choice(Formulation, formulation, 'formulation')
         choice(Truncation, truncation, 'truncation')
         held = with_sample_time(model, sample_time)
-    except DesignError:
-        raise
+    except PcRobustError:
+        raise  # a DesignError, or a ModelError (a discrete model of another period)
     except ValueError as exc:
         raise DesignError(str(exc)) from None
     if held.discrete and formulation_ is Formulation.DENSE:
