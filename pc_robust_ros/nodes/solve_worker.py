@@ -82,8 +82,11 @@ class SolvePool:
 
     def close(self) -> None:
         """End the worker (a solve in progress is dropped) and wait until it is gone."""
-        procs = list((getattr(self._pool, '_processes', None) or {}).values())
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        pool = self._pool
+        procs = list((getattr(pool, '_processes', None) or {}).values())
+        # shutdown() drops the pool's reference to its manager thread: keep one to join.
+        manager = getattr(pool, '_executor_manager_thread', None)
+        pool.shutdown(wait=False, cancel_futures=True)
         for proc in procs:
             if proc.is_alive():
                 proc.terminate()
@@ -92,7 +95,9 @@ class SolvePool:
             if proc.is_alive():
                 proc.kill()
                 proc.join()
-        # Join the pool's manager thread now: left to the interpreter's exit, it wrote
-        # to a closed pipe ("Exception ignored ... OSError: [Errno 9] Bad file
-        # descriptor") when the stop came while the worker was still starting.
-        self._pool.shutdown(wait=True)
+        # Join the manager thread now: left running into the interpreter's exit, it
+        # closed its wake-up pipe while the exit handler wrote to it ("Exception ignored
+        # ... OSError: [Errno 9] Bad file descriptor"), when the stop came while the
+        # worker was still starting.
+        if manager is not None:
+            manager.join(TERMINATE_S)
