@@ -55,7 +55,8 @@ setup(
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
         'dask': ['dask[distributed]>=2024.1'],
-        'test': ['pytest>=8', 'ruff>=0.6', 'chaospy>=4.3', 'cvxpy>=1.5', 'rosbags>=0.10'],
+        'test': ['pytest>=8', 'pytest-xdist>=3.5', 'ruff>=0.6', 'chaospy>=4.3', 'cvxpy>=1.5',
+                 'rosbags>=0.10'],
     },
     entry_points={
         'console_scripts': [f'{name} = {target}' for name, target in EXECUTABLES.items()],
