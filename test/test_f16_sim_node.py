@@ -59,7 +59,7 @@ def test_a_run_is_logged_and_readable_by_the_plain_mcap_reader(ros, f16_yaml, tm
     with running('synthesis_node', '--ros-args', '--params-file', str(f16_yaml),
                  log_dir=tmp_path), \
             running('f16_sim_node', *sim_args(f16_yaml, log_dir), log_dir=tmp_path):
-        time.sleep(2.0)
+        # The gain is latched: the simulator gets it whenever it has subscribed.
         assert trigger(client, '/pc_synthesis/synthesize').success
         assert spin_until(client, lambda: gain, 10)
         assert spin_until(client, lambda: len(runs_in(log_dir)) == 1, 30)
@@ -142,7 +142,7 @@ def test_common_random_numbers_and_bad_gains(ros, f16_yaml, tmp_path):
 
         K = np.array([[-0.03, 0.3, 0.3, 1.0, -0.006], [-4.8, 5.7, 440.0, 350.0, -1.0]])
         pub.publish(matrix_to_msg(K))
-        time.sleep(1.0)
+        assert wait_until(lambda: len(runs_in(log_dir)) >= 1, 30)  # the first run started
         pub.publish(matrix_to_msg(np.zeros((2, 5))))
         end = time.monotonic() + 30
         while time.monotonic() < end and len(list(log_dir.glob('*/metadata.yaml'))) < 2:
@@ -183,14 +183,16 @@ def test_sigterm_finishes_the_file_and_sigkill_is_recovered(ros, f16_yaml, tmp_p
         with running('f16_sim_node', *sim_args(f16_yaml, log_dir, duration=20.0,
                                                real_time_factor=1.0),
                      log_dir=tmp_path) as proc:
-            time.sleep(2.0)
+            assert wait_until(lambda: pub.get_subscription_count() > 0, 30)
             pub.publish(matrix_to_msg(K))
+
+            def size(d=log_dir):
+                return max([f.stat().st_size for f in d.glob('*/*.mcap')] or [0])
+
             # Wait until the run has flushed data (every second), then one more flush.
-            end = time.monotonic() + 30
-            while time.monotonic() < end and not any(
-                    f.stat().st_size > 100_000 for f in log_dir.glob('*/*.mcap')):
-                time.sleep(0.1)
-            time.sleep(1.5)
+            assert wait_until(lambda: size() > 100_000, 30)
+            flushed = size()
+            assert wait_until(lambda f=flushed: size() > f, 30)
             proc.send_signal(sig)
             rc = proc.wait(timeout=20)
         (run_dir,) = runs_in(log_dir)
@@ -260,7 +262,7 @@ def test_unwritable_log_dir_keeps_simulating(ros, f16_yaml, tmp_path):
     with running('f16_sim_node', *sim_args(f16_yaml, blocker / 'runs', duration=1.0,
                                            real_time_factor=1.0),
                  log_dir=tmp_path) as proc:
-        time.sleep(2.0)
+        assert wait_until(lambda: pub.get_subscription_count() > 0, 30)
         pub.publish(matrix_to_msg(np.array([[-0.03, 0.3, 0.3, 1.0, -0.006],
                                             [-4.8, 5.7, 440.0, 350.0, -1.0]])))
 
