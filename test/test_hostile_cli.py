@@ -28,11 +28,17 @@ def one_error_line(r, words):
                                                                          r.stderr)
 
 
-def test_hostile_model_files_are_one_line(tmp_path, f16_yaml):
+def test_hostile_model_files_are_one_line(tmp_path, f16_yaml, capsys):
+    # In-process (main() as the console script calls it), one file after another: the
+    # same files are refused by a running node across processes in test_parameters.py,
+    # and a start of pc-robust costs a second and a half of imports.
+    from pc_robust_ros.cli.main import main
+
     for path, words in hostile_files(tmp_path, f16_yaml):
-        r = run('model', '--params', path)
-        one_error_line(r, words)
-        assert path in r.stderr
+        code = main(['model', '--params', path])
+        err = capsys.readouterr().err
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1 and words in lines[0] and path in lines[0], err
 
 
 def test_deep_yaml_and_expressions_are_one_line(tmp_path, f16_yaml):

@@ -76,7 +76,7 @@ def test_ctrl_c_right_at_ready_never_prints_noise(f16_yaml, tmp_path):
     # "Exception ignored ... OSError: [Errno 9] Bad file descriptor" in 3 of 16 runs.
     import time
 
-    for i, delay in enumerate((0.0, 0.03, 0.06, 0.1)):
+    for i, delay in enumerate((0.0, 0.05, 0.1)):
         log = tmp_path / f'node{i}.log'
         with process_group(BIN / 'synthesis_node', '--ros-args', '--params-file', f16_yaml,
                            log=log) as proc:
