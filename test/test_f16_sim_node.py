@@ -186,13 +186,17 @@ def test_sigterm_finishes_the_file_and_sigkill_is_recovered(ros, f16_yaml, tmp_p
             assert wait_until(lambda: pub.get_subscription_count() > 0, 30)
             pub.publish(matrix_to_msg(K))
 
-            def size(d=log_dir):
-                return max([f.stat().st_size for f in d.glob('*/*.mcap')] or [0])
+            def states(d=log_dir):
+                # The file as a crash would leave it now: its complete chunks (flushed
+                # every second), read as they are being written.
+                try:
+                    return RunReader(runs_in(d)[0]).topics['/f16_sim/states'].count
+                except Exception:  # noqa: BLE001 - nothing readable yet
+                    return 0
 
-            # Wait until the run has flushed data (every second), then one more flush.
-            assert wait_until(lambda: size() > 100_000, 30)
-            flushed = size()
-            assert wait_until(lambda f=flushed: size() > f, 30)
+            # Wait until more than 100 steps are on disk (under load, waiting for one more
+            # flush after the first left 99).
+            assert wait_until(lambda f=states: f() > 100, 60)
             proc.send_signal(sig)
             rc = proc.wait(timeout=20)
         (run_dir,) = runs_in(log_dir)

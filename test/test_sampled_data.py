@@ -249,6 +249,12 @@ class _Harness:
         self.ex.add_node(self.client)
         self.spinner = threading.Thread(target=self.ex.spin, daemon=True)
         self.spinner.start()
+        # /rosout is volatile: a line logged before the subscription has matched is lost
+        # (under load, the warning this test waits for was). Log probes until one arrives.
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not self.logged(Log.INFO, 'harness: rosout probe',
+                                                         timeout=0.5):
+            self.node.get_logger().info('harness: rosout probe')
 
     def logged(self, level, text, timeout=10.0):
         """Wait until the node has logged text at level (Log.WARN, Log.ERROR)."""

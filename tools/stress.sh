@@ -19,7 +19,8 @@ cleanup() {
     for pid in "${BUSY[@]}"; do kill "$pid" 2>/dev/null; done
     wait 2>/dev/null
 }
-trap cleanup EXIT INT TERM
+trap cleanup EXIT
+trap 'exit 130' INT TERM
 
 for _ in 1 2; do
     ( while :; do :; done ) &
