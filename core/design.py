@@ -15,13 +15,14 @@ import math
 from typing import Any
 
 from .coverage import coverage_design
+from .errors import DesignError
 from .model import UncertainModel
 from .names import Formulation, Method, choice
 from .result import SynthesisResult
-from .synthesis import synthesize
+from .synthesis import check_design, synthesize
 from .verify import CONFIDENCE
 
-__all__ = ['design', 'check_coverage']
+__all__ = ['design', 'check_coverage', 'check_request', 'check_coverage_request']
 
 #: Options of :func:`synthesize` that a coverage design takes as they are.
 _PASSED = ('objective', 'decay_rate', 'solver', 'sample_time', 'verify', 'worst_case_reference')
@@ -36,6 +37,47 @@ def check_coverage(coverage: Any) -> float:
         raise ValueError(f'coverage must be 0 (off) or a probability in (0, 1], got '
                          f'{coverage!r}')
     return float(coverage)
+
+
+def check_coverage_request(method: str, coverage: float, **options: Any) -> None:
+    """Raise DesignError unless a coverage design can take ``method`` and ``options``.
+
+    A coverage c > 0 designs in place of a method's own points: the method must be
+    ``pc`` (the default), Theorem 3 without ``maximize_decay``, the formulation
+    ``auto``; every other keyword must be one of :func:`synthesize`'s.
+    """
+    c = check_coverage(coverage)
+    if c == 0:
+        return
+    method_ = choice(Method, method, 'method')
+    if method_ is not Method.PC:
+        raise DesignError(f'coverage {c:g} designs for a probability in place of method '
+                          f'{method_}: use method pc (the default) or coverage 0')
+    if options.get('theorem', 3) != 3:
+        raise DesignError('coverage designs the optimal gain of Theorem 3; use theorem 3 or '
+                          'coverage 0')
+    if options.get('maximize_decay'):
+        raise DesignError('maximize_decay is Theorem 2; a coverage design takes decay_rate')
+    if choice(Formulation, options.get('formulation', 'auto'), 'formulation') \
+            is not Formulation.AUTO:
+        raise DesignError('formulation applies to the PC LMI; a coverage design imposes its '
+                          'own box: use formulation auto')
+    unknown = set(options) - set(_PASSED) - set(_NOT_USED) - {'theorem', 'maximize_decay',
+                                                              'formulation'}
+    if unknown:
+        raise DesignError(f'unknown option {sorted(unknown)[0]!r}')
+
+
+def check_request(model: UncertainModel, method: str = 'pc', *, coverage: float = 0.0,
+                  confidence: float = CONFIDENCE, **options: Any) -> None:
+    """Raise DesignError unless :func:`design` can pose these arguments together.
+
+    The rules of :func:`~pc_robust_ros.core.synthesis.check_design` and, for a
+    coverage, those of :func:`check_coverage_request`: what the nodes check on every
+    parameter set, so that a conflict is refused when it is set.
+    """
+    check_design(model, method, **options)
+    check_coverage_request(method, coverage, **options)
 
 
 def design(model: UncertainModel, method: str = 'pc', *, coverage: float = 0.0,
@@ -62,29 +104,13 @@ def design(model: UncertainModel, method: str = 'pc', *, coverage: float = 0.0,
 
     Raises
     ------
-    ValueError
+    DesignError
         For a coverage with another method, Theorem 2, ``maximize_decay`` or a
-        formulation other than auto (naming the field).
+        formulation other than auto (naming the field): :func:`check_coverage_request`.
     """
     c = check_coverage(coverage)
     if c == 0:
         return synthesize(model, method, **options)
-    method_ = choice(Method, method, 'method')
-    if method_ is not Method.PC:
-        raise ValueError(f'coverage {c:g} designs for a probability in place of method '
-                         f'{method_}: use method pc (the default) or coverage 0')
-    if options.get('theorem', 3) != 3:
-        raise ValueError('coverage designs the optimal gain of Theorem 3; use theorem 3 or '
-                         'coverage 0')
-    if options.get('maximize_decay'):
-        raise ValueError('maximize_decay is Theorem 2; a coverage design takes decay_rate')
-    if choice(Formulation, options.get('formulation', 'auto'), 'formulation') \
-            is not Formulation.AUTO:
-        raise ValueError('formulation applies to the PC LMI; a coverage design imposes its '
-                         'own box: use formulation auto')
-    unknown = set(options) - set(_PASSED) - set(_NOT_USED) - {'theorem', 'maximize_decay',
-                                                              'formulation'}
-    if unknown:
-        raise ValueError(f'unknown option {sorted(unknown)[0]!r}')
+    check_coverage_request(method, c, **options)
     return coverage_design(model, c, confidence=confidence,
                            **{k: options[k] for k in _PASSED if k in options})

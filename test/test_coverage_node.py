@@ -57,19 +57,20 @@ def test_coverage_through_the_parameters_the_report_and_diagnostics(ros, f16_yam
         assert float(last['certified_mass']) >= 0.999 and last['coverage_met'] == 'True'
         assert last['certified_mass_method'].startswith('exact')
 
-        # A coverage with another method is refused at the solve; the gain stays.
+        # A coverage with another method is a conflict, refused when it is set.
         (r,) = set_parameters(client, '/pc_synthesis', {'method': 'mc'})
-        assert r.successful
-        res = trigger(client, '/pc_synthesis/synthesize')
-        assert not res.success and res.message.startswith(
-            'error: coverage 0.999 designs for a probability in place of method mc')
-        assert spin_until(client, lambda: len(reports) >= 2, 10)
-        assert reports[-1]['gain_unchanged'] is True
+        assert not r.successful and r.reason == (
+            'coverage 0.999 designs for a probability in place of method mc: use method pc '
+            '(the default) or coverage 0'), r.reason
+        assert get_parameters(client, '/pc_synthesis', ['method', 'coverage']) == ['pc', 0.999]
 
-        # Coverage 0 is off: the Monte-Carlo design, with both scenario bounds.
-        (r,) = set_parameters(client, '/pc_synthesis', {'coverage': 0.0})
+        # Set together, atomically, it resolves: coverage 0 is off, the Monte-Carlo
+        # design, with both scenario bounds.
+        (r,) = set_parameters(client, '/pc_synthesis', {'method': 'mc', 'coverage': 0.0},
+                              atomic=True)
+        assert r.successful, r.reason
         res = trigger(client, '/pc_synthesis/synthesize')
-        assert res.success and spin_until(client, lambda: len(reports) >= 3, 10)
+        assert res.success and spin_until(client, lambda: len(reports) >= 2, 10)
         sc = reports[-1]['scenario']
         assert sc['support_constraints'] == 2
         assert sc['a_posteriori_epsilon'] < sc['a_priori_epsilon']

@@ -13,12 +13,12 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from pc_robust_ros.core.design import check_request
 from pc_robust_ros.core.errors import PcRobustError
 from pc_robust_ros.core.model import UncertainModel
 from pc_robust_ros.core.names import Formulation, Method, Objective, Truncation
 from pc_robust_ros.core.simulate import check_sampling
 from pc_robust_ros.core.solvers import check_solver
-from pc_robust_ros.core.synthesis import check_design
 from pc_robust_ros.core.verify import CONFIDENCE
 
 from .ros_yaml import ConfigError, parse_ros_scalar
@@ -266,11 +266,12 @@ def design_arguments(settings: Mapping[str, Any]) -> dict[str, Any]:
 def check_synthesis_settings(settings: Mapping[str, Any], model: UncertainModel) -> None:
     """Raise ConfigError when resolved synthesis settings conflict (with the model too).
 
-    The rules between settings, as :func:`~pc_robust_ros.core.synthesis.check_design`
-    states them; each value on its own was checked by its :class:`Setting`.
+    The rules between settings, as :func:`~pc_robust_ros.core.design.check_request`
+    states them (a coverage's included); each value on its own was checked by its
+    :class:`Setting`.
     """
     try:
-        check_design(model, settings['method'], **design_arguments(settings))
+        check_request(model, settings['method'], **design_arguments(settings))
     except (PcRobustError, ValueError) as exc:
         raise ConfigError(str(exc)) from None
 
