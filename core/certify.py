@@ -52,9 +52,11 @@ from .boxes import (
     search_boxes,
     used_parameters,
 )
-from .coverage import certificate_samples, check_level
+from .checks import check_decay_rate, check_level, check_shape
+from .coverage import certificate_samples
 from .decay import gain_coordinates
-from .model import UncertainModel, check_shape
+from .errors import DesignError, typed_value_errors
+from .model import UncertainModel
 from .names import Certificate, Status
 from .region import PointSet
 from .result import to_jsonable
@@ -387,12 +389,13 @@ def certify(model: UncertainModel, K: Any, *, decay_rate: float = 0.0,
     >>> c.stability.bounds[0][0] < -0.9, c.stability.certificate
     (True, 'vertices')
     """
-    model = with_sample_time(model, sample_time)
+    with typed_value_errors(DesignError):  # core.synthesis: see typed_value_errors
+        model = with_sample_time(model, sample_time)
     K = check_shape(K, model.m, model.n, 'K')
-    if not math.isfinite(decay_rate) or decay_rate < 0:
-        raise ValueError(f'decay_rate must be >= 0, got {decay_rate!r}')
+    check_decay_rate(decay_rate)
     conf = check_level(confidence, 'confidence')
-    check_solver(solver)
+    with typed_value_errors(DesignError):  # core.solvers: see typed_value_errors
+        check_solver(solver)
     L = gain_coordinates(model, K)
     Li = np.linalg.inv(L)
     if x0 is None:
@@ -410,7 +413,7 @@ def certify(model: UncertainModel, K: Any, *, decay_rate: float = 0.0,
         cost_bound = COST_FACTOR * -nominal.value if nominal.ok else math.inf
     elif isinstance(cost_bound, bool) or not isinstance(cost_bound, (int, float)) or \
             not cost_bound > 0:
-        raise ValueError(f'cost_bound must be a number > 0, got {cost_bound!r}')
+        raise DesignError(f'cost_bound must be a number > 0, got {cost_bound!r}')
     margin = STRICT_MARGIN if decay_rate == 0 else 0.0
     rate = (f'exp(-{decay_rate:g} T) a step' if model.discrete else f'{decay_rate:g}')
     stability = _box_certificate(

@@ -45,6 +45,7 @@ from .boxes import (
     search_boxes,
     used_parameters,
 )
+from .checks import check_decay_rate, check_level
 from .errors import SynthesisError
 from .model import UncertainModel
 from .names import Certificate, Formulation, Method, Objective, Status, choice
@@ -56,7 +57,7 @@ from .synthesis import finish, synthesize, with_sample_time, worst_case_referenc
 from .theorems import Solved, optimal_gain, theorem3_program
 from .verify import CERTIFICATE_SAMPLES, CERTIFICATE_SEED, CONFIDENCE, sampled_certificate
 
-__all__ = ['coverage_design', 'certificate_samples', 'pc_order_for', 'check_level',
+__all__ = ['coverage_design', 'certificate_samples', 'pc_order_for',
            'SAMPLES_MAX', 'BOX_RETRIES']
 
 FloatArray = NDArray[np.float64]
@@ -271,8 +272,8 @@ def coverage_design(model: UncertainModel, coverage: float, *, confidence: float
 
     Raises
     ------
-    ValueError
-        For a coverage or confidence out of range (naming it).
+    DesignError
+        For a coverage, confidence or decay rate out of range (naming it).
     SynthesisError
         For coverage 1 on unbounded support, or an unstabilisable model.
 
@@ -286,8 +287,7 @@ def coverage_design(model: UncertainModel, coverage: float, *, confidence: float
     c = check_level(coverage, 'coverage', allow_one=True)
     conf = check_level(confidence, 'confidence')
     objective_ = choice(Objective, objective, 'objective')
-    if not math.isfinite(decay_rate) or decay_rate < 0:
-        raise ValueError(f'decay_rate must be >= 0, got {decay_rate!r}')
+    check_decay_rate(decay_rate)
     model = with_sample_time(model, sample_time)
     used = used_parameters(model)
     kind = certificate_kind(model)
@@ -411,14 +411,3 @@ def _failure(model: UncertainModel, search: BoxSearch, c: float, conf: float,
         formulation=Formulation.SPLIT, sample_time=model.sample_time,
         coverage={'requested': c, 'confidence': conf, 'met': False, 'certificate': kind.value,
                   'solves': len(search.evaluations)})
-
-
-def check_level(value: Any, name: str, allow_one: bool = False) -> float:
-    """Return a probability in (0, 1) (or (0, 1] with ``allow_one``), or raise naming it."""
-    ok = (not isinstance(value, bool) and isinstance(value, (int, float, np.floating))
-          and math.isfinite(value) and 0 < value and (value <= 1 if allow_one else value < 1))
-    if not ok:
-        rng = '(0, 1]' if allow_one else '(0, 1)'
-        raise ValueError(f'{name} must be a probability in {rng}, got {value!r}')
-    return float(value)
-

@@ -15,7 +15,7 @@ import math
 from typing import Any
 
 from .coverage import coverage_design
-from .errors import DesignError
+from .errors import DesignError, typed_value_errors
 from .model import UncertainModel
 from .names import Formulation, Method, choice
 from .result import SynthesisResult
@@ -31,11 +31,11 @@ _NOT_USED = ('order', 'truncation', 'samples', 'seed', 'reduce', 'scenario_beta'
 
 
 def check_coverage(coverage: Any) -> float:
-    """Return ``coverage`` as a float in [0, 1] (0: off), or raise ValueError naming it."""
+    """Return ``coverage`` as a float in [0, 1] (0: off), or raise DesignError naming it."""
     if isinstance(coverage, bool) or not isinstance(coverage, (int, float)) or \
             not math.isfinite(coverage) or not 0 <= coverage <= 1:
-        raise ValueError(f'coverage must be 0 (off) or a probability in (0, 1], got '
-                         f'{coverage!r}')
+        raise DesignError(f'coverage must be 0 (off) or a probability in (0, 1], got '
+                          f'{coverage!r}')
     return float(coverage)
 
 
@@ -106,11 +106,16 @@ def design(model: UncertainModel, method: str = 'pc', *, coverage: float = 0.0,
     ------
     DesignError
         For a coverage with another method, Theorem 2, ``maximize_decay`` or a
-        formulation other than auto (naming the field): :func:`check_coverage_request`.
+        formulation other than auto (naming the field): :func:`check_coverage_request`;
+        or any argument out of its domain.
+    SynthesisError
+        For a design that cannot be posed (an unstabilizable model, ...).
     """
     c = check_coverage(coverage)
     if c == 0:
-        return synthesize(model, method, **options)
+        with typed_value_errors(DesignError):  # core.synthesis: see typed_value_errors
+            return synthesize(model, method, **options)
     check_coverage_request(method, c, **options)
-    return coverage_design(model, c, confidence=confidence,
-                           **{k: options[k] for k in _PASSED if k in options})
+    with typed_value_errors(DesignError):  # core.synthesis: see typed_value_errors
+        return coverage_design(model, c, confidence=confidence,
+                               **{k: options[k] for k in _PASSED if k in options})

@@ -1,32 +1,70 @@
 """The exceptions of pc_robust_ros: one base, and the kinds a caller tells apart.
 
-Every error the package raises on purpose derives from :class:`PcRobustError`.
-Errors of input (a bad model entry, a malformed file, an argument out of range)
-also derive from :class:`ValueError`; errors of a computation that cannot go on
-(an unstabilisable model, an unreadable run log) from :class:`RuntimeError`.
-Each message names the field or file it concerns.
+Every error the package raises on purpose derives from :class:`PcRobustError`, so
+that the command line and the nodes catch that base alone: a bare ``ValueError``
+that reaches them is a bug, and surfaces as one. Errors of input also derive from
+:class:`ValueError` (as python-control's ``ControlDimension``); errors of a
+computation that cannot go on (an unstabilisable model, an unreadable run log) from
+:class:`RuntimeError`. Each message names the field or file it concerns.
 
-The layers above ``core`` add their own subclasses (``ConfigError`` for parameter
-files, ``RunLogError`` for run logs, ``CompareError`` for runs that cannot be
-compared), all under the same base.
+``core``'s kinds::
+
+    PcRobustError
+    ├── ArgumentError (ValueError)    an argument out of its domain: shape, type, range
+    │   └── DesignError               design arguments out of their set, or in conflict
+    ├── ModelError (ValueError)       a malformed model, expression or density
+    │   └── ExpressionError           (core.expr) an entry expression
+    └── SynthesisError (RuntimeError) a synthesis that cannot be posed
+
+The layers above ``core`` add their own under the same base: ``ConfigError``
+(parameter files and settings), ``RunLogError`` and ``MessageError`` (run logs and
+the messages in them), ``CompareError`` (runs that cannot be compared) and
+``UsageError`` (the command line).
 """
 
 from __future__ import annotations
 
-__all__ = ['PcRobustError', 'ModelError', 'DesignError', 'SynthesisError']
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+__all__ = ['PcRobustError', 'ArgumentError', 'ModelError', 'DesignError', 'SynthesisError',
+           'typed_value_errors']
 
 
 class PcRobustError(Exception):
     """The base of every error that pc_robust_ros raises on purpose."""
 
 
+class ArgumentError(PcRobustError, ValueError):
+    """An argument out of its domain (a shape, a type, a range); the message names it."""
+
+
 class ModelError(PcRobustError, ValueError):
     """A model, expression or density that is malformed; the message names the field."""
 
 
-class DesignError(PcRobustError, ValueError):
-    """Design arguments that cannot go together (or with the model); names the fields."""
+class DesignError(ArgumentError):
+    """Design arguments out of their set, or that cannot go together; names the fields."""
 
 
 class SynthesisError(PcRobustError, RuntimeError):
     """A synthesis that cannot be posed: an unstabilizable model, an unbounded support, ..."""
+
+
+@contextmanager
+def typed_value_errors(error: type[PcRobustError]) -> Iterator[None]:
+    """Re-raise a bare ValueError of the block as ``error`` (same message); others pass.
+
+    Temporary, and only at the calls into the solver-path modules of the ``scale``
+    branch (``synthesis``, ``problem``, ``theorems``, ``decay``, ``solvers``), which
+    still raise bare ValueError for bad arguments until they are converted themselves
+    (issue 23): the command line and the nodes catch :class:`PcRobustError` only.
+    Only ValueError itself is converted; its subclasses (numpy's LinAlgError, a
+    UnicodeDecodeError) are no deliberate raise and pass as they are.
+    """
+    try:
+        yield
+    except ValueError as exc:
+        if type(exc) is not ValueError:
+            raise
+        raise error(str(exc)) from exc

@@ -7,6 +7,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import ArgumentError
+
 __all__ = ['expm_batched']
 
 FloatArray = NDArray[np.float64]
@@ -35,7 +37,7 @@ def expm_batched(A: Any) -> FloatArray:
     """
     M = np.array(A, dtype=float)
     if M.ndim != 3 or M.shape[1] != M.shape[2]:
-        raise ValueError(f'A must be a stack of square matrices (S, n, n), got {M.shape}')
+        raise ArgumentError(f'A must be a stack of square matrices (S, n, n), got {M.shape}')
     S, n, _ = M.shape
     norm1 = np.abs(M).sum(axis=1).max(axis=1)
     s = np.ceil(np.log2(np.maximum(norm1, np.finfo(float).tiny) / _THETA13))

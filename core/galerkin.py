@@ -21,6 +21,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import ArgumentError, ModelError
 from .model import DependenceTerm, UncertainModel
 from .pc import PolynomialChaos
 from .region import hull_vertices
@@ -225,11 +226,13 @@ def galerkin(model: UncertainModel, pc: PolynomialChaos) -> GalerkinModel:
 
     Raises
     ------
-    ValueError
+    ArgumentError
         If the basis does not match the model's densities.
+    ModelError
+        If a term of the model is not finite at a quadrature node.
     """
     if tuple(pc.densities) != model.densities:
-        raise ValueError('the basis densities do not match the model parameters')
+        raise ArgumentError('the basis densities do not match the model parameters')
     terms = model.structure.terms
     held = [k for k, t in enumerate(terms) if isinstance(t, ZohTerm)]
     Ts: list[FloatArray | None] = [None] * len(terms)
@@ -250,7 +253,7 @@ def galerkin(model: UncertainModel, pc: PolynomialChaos) -> GalerkinModel:
     for t, G in zip(terms, Ts, strict=True):
         assert G is not None
         if not np.all(np.isfinite(G)):
-            raise ValueError(f'the term {t.label} is not finite at a quadrature node')
+            raise ModelError(f'the term {t.label} is not finite at a quadrature node')
         # Entries that are zero in exact arithmetic come out as rounding noise
         # (~1e-17); left in, they make near-empty LMI rows that upset solvers'
         # equilibration.

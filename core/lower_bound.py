@@ -31,6 +31,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from .blocks import w_basis
+from .errors import DesignError
 from .galerkin import galerkin
 from .model import UncertainModel
 from .names import Formulation, Method, Status, Truncation
@@ -92,8 +93,8 @@ def lower_bound_design(model: UncertainModel, order: int, truncation: Truncation
     from .decay import analyze
 
     if not model.discrete:
-        raise ValueError('method pc_lower_bound is a discrete-time design: give sample_time '
-                         '> 0 or a discrete-time model')
+        raise DesignError('method pc_lower_bound is a discrete-time design: give sample_time '
+                          '> 0 or a discrete-time model')
     t0 = time.perf_counter()
     gal = galerkin(model, generate_expansion(order, model.densities, truncation))
     N1, n, m = gal.terms, model.n, model.m

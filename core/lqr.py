@@ -35,6 +35,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from .checks import check_sample_time
 from .coverage import coverage_design
 from .decay import analyze
 from .model import UncertainModel
@@ -124,7 +125,8 @@ def coverage_dlqr(model: UncertainModel, sample_time: float, coverage: float,
     Δ, so the certificate is sampled, with a Clopper-Pearson bound at ``confidence``);
     a discrete model must have that period. ``**options`` as for :func:`coverage_lqr`.
     """
-    return coverage_design(model, coverage, sample_time=_positive(sample_time), **options)
+    T = check_sample_time(sample_time, positive=True)
+    return coverage_design(model, coverage, sample_time=T, **options)
 
 
 def ems_decay_rate(model: UncertainModel, K: Any, order: int = 5, **options: Any
@@ -182,15 +184,15 @@ def pc_dlqr(model: UncertainModel, sample_time: float, order: int = 5, **options
     >>> r.status, r.verification['max_spectral_radius'] < 1
     ('optimal', True)
     """
-    return synthesize(model, Method.PC, order=order, sample_time=_positive(sample_time),
-                      **options)
+    T = check_sample_time(sample_time, positive=True)
+    return synthesize(model, Method.PC, order=order, sample_time=T, **options)
 
 
 def mc_dlqr(model: UncertainModel, sample_time: float, samples: int = 200, seed: int = 0,
             **options: Any) -> SynthesisResult:
     """Design the discrete-time Monte-Carlo gain: the discrete LMI at each sampled plant."""
-    return synthesize(model, Method.MC, samples=samples, seed=seed,
-                      sample_time=_positive(sample_time), **options)
+    T = check_sample_time(sample_time, positive=True)
+    return synthesize(model, Method.MC, samples=samples, seed=seed, sample_time=T, **options)
 
 
 def worst_case_dlqr(model: UncertainModel, sample_time: float, **options: Any
@@ -201,7 +203,8 @@ def worst_case_dlqr(model: UncertainModel, sample_time: float, **options: Any
     zero-order-hold model (never affine in Δ) the LMI is imposed on a grid of the
     box, which the result states.
     """
-    return synthesize(model, Method.WORST_CASE, sample_time=_positive(sample_time), **options)
+    T = check_sample_time(sample_time, positive=True)
+    return synthesize(model, Method.WORST_CASE, sample_time=T, **options)
 
 
 def ems_decay_factor(model: UncertainModel, K: Any, sample_time: float, order: int = 5,
@@ -211,11 +214,5 @@ def ems_decay_factor(model: UncertainModel, K: Any, sample_time: float, order: i
     Theorem 1 in discrete time (bisection on ρ). ``rho`` and ``alpha`` = -2 ln(ρ) / T
     of the result give it; status ``infeasible`` when no ρ < 1 can be certified.
     """
-    return analyze(model, K, order=order, sample_time=_positive(sample_time), **options)
-
-
-def _positive(sample_time: Any) -> float:
-    if isinstance(sample_time, bool) or not isinstance(sample_time, (int, float)) or \
-            not sample_time > 0 or sample_time == float('inf'):
-        raise ValueError(f'sample_time must be a number of seconds > 0, got {sample_time!r}')
-    return float(sample_time)
+    T = check_sample_time(sample_time, positive=True)
+    return analyze(model, K, order=order, sample_time=T, **options)

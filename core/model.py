@@ -31,29 +31,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .checks import check_sample_time, check_shape
 from .densities import Density, parse_density
 from .errors import ModelError
 from .expr import Expr, ExpressionError, parse_expression, shorten
 
-__all__ = ['RandomParameter', 'DependenceTerm', 'Structure', 'UncertainModel', 'check_shape']
+__all__ = ['RandomParameter', 'DependenceTerm', 'Structure', 'UncertainModel']
 
 FloatArray = NDArray[np.float64]
-
-
-def check_shape(M: Any, rows: int, cols: int, name: str) -> FloatArray:
-    """Return ``M`` as a finite float array of the given shape, or raise naming ``name``."""
-    try:
-        arr = np.asarray(M, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f'{name} must be a numeric {rows}x{cols} matrix: {exc}') from None
-    if arr.ndim == 1 and arr.size == rows * cols:
-        arr = arr.reshape(rows, cols)
-    if arr.ndim != 2 or arr.shape != (rows, cols):
-        got = 'x'.join(str(s) for s in arr.shape) or 'a scalar'
-        raise ValueError(f'{name} must be {rows}x{cols}, got {got}')
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f'{name} has entries that are not finite')
-    return arr
 
 
 @dataclass(frozen=True)
@@ -198,11 +183,9 @@ class UncertainModel:
 
     def __post_init__(self) -> None:
         n, m = len(self.states), len(self.inputs)
-        T = self.sample_time
-        if isinstance(T, bool) or not isinstance(T, (int, float)) or not math.isfinite(T) \
-                or T < 0:
-            raise ModelError(f'model.sample_time must be a number of seconds >= 0, got {T!r}')
-        object.__setattr__(self, 'sample_time', float(T))
+        T = check_sample_time(self.sample_time, positive=False, name='model.sample_time',
+                              error=ModelError)
+        object.__setattr__(self, 'sample_time', T)
         if self.hold and T <= 0:
             raise ModelError('a zero-order hold needs a sample time > 0')
         if n < 1 or m < 1:
@@ -216,8 +199,8 @@ class UncertainModel:
             raise ModelError('model.uncertainty.names must list at least one random parameter')
         if len(set(names)) != len(names):
             raise ModelError(f'model.uncertainty.names has duplicates: {names}')
-        Q = check_shape(self.Q, n, n, 'model.Q')
-        R = check_shape(self.R, m, m, 'model.R')
+        Q = check_shape(self.Q, n, n, 'model.Q', ModelError)
+        R = check_shape(self.R, m, m, 'model.R', ModelError)
         _check_weight(Q, 'model.Q', definite=False)
         _check_weight(R, 'model.R', definite=True)
         object.__setattr__(self, 'Q', Q)
@@ -275,15 +258,15 @@ class UncertainModel:
         n = As[0].shape[0] if As[0].ndim == 2 else 0
         Bs = _coefficient_list(B, 'B', d)
         m = Bs[0].shape[1] if Bs[0].ndim == 2 else 0
-        As = [_check_model_shape(a, n, n, f'A[{k}]') for k, a in enumerate(As)]
-        Bs = [_check_model_shape(b, n, m, f'B[{k}]') for k, b in enumerate(Bs)]
+        As = [check_shape(a, n, n, f'A[{k}]', ModelError) for k, a in enumerate(As)]
+        Bs = [check_shape(b, n, m, f'B[{k}]', ModelError) for k, b in enumerate(Bs)]
         states = tuple(states) if states is not None else tuple(f'x{i + 1}' for i in range(n))
         inputs = tuple(inputs) if inputs is not None else tuple(f'u{i + 1}' for i in range(m))
         variables = [Expr('var', name=nm) for nm in names]
         return cls(
             parameters=tuple(RandomParameter(nm, dn) for nm, dn in zip(names, dens, strict=True)),
             A=_affine_entries(As, variables), B=_affine_entries(Bs, variables),
-            Q=_check_model_shape(Q, n, n, 'Q'), R=_check_model_shape(R, m, m, 'R'),
+            Q=check_shape(Q, n, n, 'Q', ModelError), R=check_shape(R, m, m, 'R', ModelError),
             states=states, inputs=inputs)
 
     # -- time -----------------------------------------------------------------
@@ -303,10 +286,7 @@ class UncertainModel:
         ModelError
             For a sample time that is not > 0, or a discrete model of another period.
         """
-        T = sample_time
-        if isinstance(T, bool) or not isinstance(T, (int, float)) or not math.isfinite(T) \
-                or T <= 0:
-            raise ModelError(f'sample_time must be a number of seconds > 0, got {T!r}')
+        T = check_sample_time(sample_time, positive=True, error=ModelError)
         if self.discrete:
             if abs(self.sample_time - T) > 1e-12 * max(T, self.sample_time):
                 raise ModelError(
@@ -314,7 +294,7 @@ class UncertainModel:
                     f'it cannot be designed at sample time {T:g} s (give the continuous '
                     'model to discretise it)')
             return self
-        return replace(self, sample_time=float(T), hold=True)
+        return replace(self, sample_time=T, hold=True)
 
     def continuous_model(self) -> UncertainModel:
         """Return the continuous model a held model discretises (self otherwise)."""
@@ -412,7 +392,7 @@ class UncertainModel:
 
         Raises
         ------
-        ValueError
+        ModelError
             If an entry is not finite at one of the points.
         """
         pts = np.asarray(points, dtype=float).reshape(-1, self.d)
@@ -424,7 +404,7 @@ class UncertainModel:
         A, B = s.matrices(s.coefficients(pts, self.names))
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
             bad = np.where(~np.isfinite(A).all(axis=(1, 2)) | ~np.isfinite(B).all(axis=(1, 2)))
-            raise ValueError(f'A(Δ) or B(Δ) is not finite at Δ = {pts[bad[0][0]].tolist()}')
+            raise ModelError(f'A(Δ) or B(Δ) is not finite at Δ = {pts[bad[0][0]].tolist()}')
         return A, B
 
     def closed_loop(self, K: Any, points: FloatArray) -> FloatArray:
@@ -432,7 +412,7 @@ class UncertainModel:
 
         Raises
         ------
-        ValueError
+        ArgumentError
             If ``K`` is not m x n, naming it.
         """
         A, B = self.matrices(points)
@@ -535,7 +515,7 @@ def parse_matrix(values: Sequence[Any], rows: int, cols: int, name: str,
 
     Raises
     ------
-    ValueError
+    ModelError
         Naming the matrix, row and column of a bad entry, or a wrong length.
     """
     vals = list(values)
@@ -574,13 +554,6 @@ def _coefficient_list(M: Any, name: str, d: int) -> list[FloatArray]:
     if out[0].ndim != 2:
         raise ModelError(f'{name}[0] must be a 2-d matrix, got shape {out[0].shape}')
     return out
-
-
-def _check_model_shape(M: Any, rows: int, cols: int, name: str) -> FloatArray:
-    try:
-        return check_shape(M, rows, cols, name)
-    except ValueError as exc:
-        raise ModelError(str(exc)) from None
 
 
 def _affine_entries(mats: Sequence[FloatArray], variables: Sequence[Expr]

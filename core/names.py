@@ -12,6 +12,8 @@ from __future__ import annotations
 from enum import Enum
 from typing import Any, TypeVar
 
+from .errors import DesignError
+
 __all__ = ['Choice', 'Method', 'Objective', 'Status', 'Formulation', 'Truncation', 'Lmi',
            'Certificate', 'choice']
 
@@ -34,7 +36,7 @@ class Choice(str, Enum):
 
 
 def choice(kind: type[_C], value: Any, field: str) -> _C:
-    """Return ``value`` as a member of ``kind``, or raise ValueError naming ``field``.
+    """Return ``value`` as a member of ``kind``, or raise DesignError naming ``field``.
 
     Examples
     --------
@@ -44,8 +46,8 @@ def choice(kind: type[_C], value: Any, field: str) -> _C:
     try:
         return kind(value)
     except ValueError:
-        raise ValueError(f'{field} must be one of {", ".join(kind.values())}, '
-                         f'got {value!r}') from None
+        raise DesignError(f'{field} must be one of {", ".join(kind.values())}, '
+                          f'got {value!r}') from None
 
 
 class Method(Choice):

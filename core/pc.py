@@ -18,6 +18,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from .densities import Density
+from .errors import ArgumentError
 from .names import Truncation, choice
 
 #: Quadrature nodes evaluated at once by :meth:`PolynomialChaos.project`.
@@ -52,7 +53,7 @@ def gauss_rule(density: Density, n: int) -> tuple[FloatArray, FloatArray]:
         Nodes in increasing order and positive weights summing to one.
     """
     if n < 1:
-        raise ValueError(f'a Gauss rule needs at least one node, got n={n}')
+        raise ArgumentError(f'a Gauss rule needs at least one node, got n={n}')
     alpha, beta = density.recurrence(n)
     if n == 1:
         return alpha[:1].copy(), np.ones(1)
@@ -110,7 +111,7 @@ def multi_indices(d: int, order: int, truncation: str = Truncation.TOTAL
     """
     tensor = choice(Truncation, truncation, 'truncation') is Truncation.TENSOR
     if order < 0:
-        raise ValueError(f'order must be >= 0, got {order}')
+        raise ArgumentError(f'order must be >= 0, got {order}')
     if tensor:
         rows = list(itertools.product(range(order + 1), repeat=d))
     else:
@@ -158,10 +159,10 @@ class PolynomialChaos:
 
     def __post_init__(self) -> None:
         if not self.densities:
-            raise ValueError('a polynomial-chaos basis needs at least one parameter')
+            raise ArgumentError('a polynomial-chaos basis needs at least one parameter')
         object.__setattr__(self, 'truncation', choice(Truncation, self.truncation, 'truncation'))
         if not isinstance(self.order, (int, np.integer)) or self.order < 0:
-            raise ValueError(f'order must be an integer >= 0, got {self.order!r}')
+            raise ArgumentError(f'order must be an integer >= 0, got {self.order!r}')
 
     @property
     def d(self) -> int:
@@ -198,7 +199,8 @@ class PolynomialChaos:
         if isinstance(points_per_dim, (int, np.integer)):
             points_per_dim = [int(points_per_dim)] * self.d
         if len(points_per_dim) != self.d:
-            raise ValueError(f'points_per_dim needs {self.d} entries, got {len(points_per_dim)}')
+            raise ArgumentError(f'points_per_dim needs {self.d} entries, got '
+                                f'{len(points_per_dim)}')
         rules = [gauss_rule(dens, int(n))
                  for dens, n in zip(self.densities, points_per_dim, strict=True)]
         nodes = np.array(list(itertools.product(*[r[0] for r in rules]))).reshape(-1, self.d)

@@ -52,6 +52,7 @@ import numpy as np
 from scipy.optimize import brentq
 from scipy.stats import binom
 
+from .errors import ArgumentError, DesignError
 from .problem import Problem
 from .region import reduce_points
 from .theorems import Solved
@@ -68,7 +69,7 @@ SUPPORT_MAX = 64
 
 def _check_beta(beta: float) -> None:
     if not 0 < beta < 1:
-        raise ValueError(f'scenario_beta must be in (0, 1), got {beta}')
+        raise DesignError(f'scenario_beta must be in (0, 1), got {beta}')
 
 
 def scenario_epsilon(zeta: int, samples: int, beta: float) -> float:
@@ -113,7 +114,7 @@ def wait_and_judge_epsilon(support: int, zeta: int, samples: int, beta: float) -
     _check_beta(beta)
     k, N = int(support), int(samples)
     if k < 0:
-        raise ValueError(f'support must be >= 0, got {support}')
+        raise ArgumentError(f'support must be >= 0, got {support}')
     if k >= zeta or k >= N:
         return 1.0
     log_lhs0 = math.log(beta) - math.log(k + 1)
@@ -147,11 +148,11 @@ def samples_for(epsilon: float, zeta: int, beta: float, support: int | None = No
 
     Raises
     ------
-    ValueError
+    ArgumentError
         When ``epsilon`` is not in (0, 1), or no N up to ``limit`` reaches it.
     """
     if not 0 < epsilon < 1:
-        raise ValueError(f'epsilon must be in (0, 1), got {epsilon!r}')
+        raise ArgumentError(f'epsilon must be in (0, 1), got {epsilon!r}')
 
     def bound(n: int) -> float:
         return (scenario_epsilon(zeta, n, beta) if support is None else
@@ -161,7 +162,7 @@ def samples_for(epsilon: float, zeta: int, beta: float, support: int | None = No
     while bound(hi) > epsilon:
         lo, hi = hi, 2 * hi
         if hi > limit:
-            raise ValueError(f'no sample size up to {limit} gives epsilon {epsilon:g}')
+            raise ArgumentError(f'no sample size up to {limit} gives epsilon {epsilon:g}')
     while hi - lo > 1:
         mid = (lo + hi) // 2
         lo, hi = (mid, hi) if bound(mid) > epsilon else (lo, mid)
