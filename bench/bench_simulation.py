@@ -22,7 +22,9 @@ import time
 import numpy as np
 
 from pc_robust_ros.core import synthesize
-from pc_robust_ros.core.simulate import discretize, draw_deltas, draw_initial_states, simulate
+from pc_robust_ros.core.discretize import discretize
+from pc_robust_ros.core.draws import draw_deltas, draw_initial_states
+from pc_robust_ros.core.simulate import simulate
 from pc_robust_ros.params import load_model
 from pc_robust_ros.runs import RunReader, RunWriter
 from pc_robust_ros.runs.schema import FLOAT64, FLOAT64_MULTIARRAY, STATE_LABELS

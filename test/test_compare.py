@@ -19,7 +19,8 @@ from pc_robust_ros import __version__
 from pc_robust_ros.analysis import CompareError, compare, fit_decay_rate, quantile, read_run
 from pc_robust_ros.cli.compare import add_arguments, run
 from pc_robust_ros.core import synthesize
-from pc_robust_ros.core.simulate import draw_deltas, draw_initial_states, simulate
+from pc_robust_ros.core.draws import draw_deltas, draw_initial_states
+from pc_robust_ros.core.simulate import simulate
 from pc_robust_ros.report.compare_outputs import write_outputs
 from pc_robust_ros.report.tables import CSV_COLUMNS, format_tables
 from pc_robust_ros.runs import RunReader

@@ -159,7 +159,7 @@ def test_compare_says_only_reindexed(tmp_path, f16):
 
     from pc_robust_ros.analysis import compare
     from pc_robust_ros.core import synthesize
-    from pc_robust_ros.core.simulate import draw_deltas, draw_initial_states
+    from pc_robust_ros.core.draws import draw_deltas, draw_initial_states
 
     rng = np.random.default_rng(3)
     deltas = draw_deltas(rng, f16, 50)

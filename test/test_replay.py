@@ -101,7 +101,7 @@ def sim_run(tmp_path_factory, f16):
     from test_compare import write_sim_run
 
     from pc_robust_ros.core import synthesize
-    from pc_robust_ros.core.simulate import draw_deltas, draw_initial_states
+    from pc_robust_ros.core.draws import draw_deltas, draw_initial_states
 
     rng = np.random.default_rng(11)
     deltas = draw_deltas(rng, f16, SIM_PLANTS)

@@ -12,14 +12,9 @@ import pytest
 from models import flat_model
 from scipy.integrate import solve_ivp
 
-from pc_robust_ros.core.simulate import (
-    BatchSimulator,
-    closed_loop,
-    discretize_zoh,
-    hold_steps,
-    sampled_loop_exponents,
-    simulate,
-)
+from pc_robust_ros.core.discretize import closed_loop, discretize_zoh, sampled_loop_exponents
+from pc_robust_ros.core.sampling import hold_steps
+from pc_robust_ros.core.simulate import BatchSimulator, simulate
 
 # x' = a x + b u, u = K x(jT) held: x(jT + τ) = (e^(aτ) + b K (e^(aτ) - 1) / a) x(jT).
 A_, B_, K_ = 0.5, 1.0, -2.0

@@ -8,16 +8,11 @@ import pytest
 from models import flat_model
 from scipy.integrate import solve_ivp
 
-from pc_robust_ros.core.simulate import (
-    BatchSimulator,
-    closed_loop,
-    cost_integral,
-    discretize,
-    draw_deltas,
-    draw_initial_states,
-    expm_batched,
-    simulate,
-)
+from pc_robust_ros.core.cost import cost_integral
+from pc_robust_ros.core.discretize import closed_loop, discretize
+from pc_robust_ros.core.draws import draw_deltas, draw_initial_states
+from pc_robust_ros.core.expm import expm_batched
+from pc_robust_ros.core.simulate import BatchSimulator, simulate
 
 
 @pytest.fixture(scope='module')

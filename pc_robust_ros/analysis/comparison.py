@@ -46,8 +46,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pc_robust_ros.core.cost import cost_integral
 from pc_robust_ros.core.result import design_name, to_jsonable
-from pc_robust_ros.core.simulate import cost_integral
 from pc_robust_ros.params import SIM_SETTINGS
 from pc_robust_ros.runs.simulation import controller_label
 

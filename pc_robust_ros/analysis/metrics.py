@@ -2,7 +2,7 @@
 
 For a run whose gain was sampled with zero-order hold at period T, the plant-wise
 figures are those of the sampled loop ``x_{j+1} = M_s x_j``, ``M_s = Φ_T + Γ_T K``
-(:func:`~pc_robust_ros.core.simulate.discretize_zoh`): its stability exponent
+(:func:`~pc_robust_ros.core.discretize.discretize_zoh`): its stability exponent
 ``ln ρ(M_s) / T``, its decay rate under a certificate P, and its infinite-horizon
 cost of the continuous integral with the input held.
 """
@@ -15,12 +15,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pc_robust_ros.core.discretize import discretize_zoh, sampled_loop_exponents
+from pc_robust_ros.core.expm import expm_batched
 from pc_robust_ros.core.model import UncertainModel
-from pc_robust_ros.core.simulate import (
-    discretize_zoh,
-    expm_batched,
-    sampled_loop_exponents,
-)
 from pc_robust_ros.core.verify import lyapunov_solutions
 
 __all__ = ['quantile', 'stats', 'fit_decay_rate', 'plant_decay_rates', 'lyapunov_costs',

@@ -48,12 +48,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, Float64MultiArray, String
 
 from pc_robust_ros import __version__
-from pc_robust_ros.core.simulate import (
-    BatchSimulator,
-    check_sampling,
-    draw_deltas,
-    draw_initial_states,
-)
+from pc_robust_ros.core.draws import draw_deltas, draw_initial_states
+from pc_robust_ros.core.sampling import check_sampling
+from pc_robust_ros.core.simulate import BatchSimulator
 from pc_robust_ros.params import SIM_SETTINGS, ConfigError, check_sim_settings
 from pc_robust_ros.runs import RunLogError
 from pc_robust_ros.runs.schema import INPUT_LABELS, SAMPLE_LABELS, STATE_LABELS

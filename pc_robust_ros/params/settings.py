@@ -17,7 +17,7 @@ from pc_robust_ros.core.design import check_request
 from pc_robust_ros.core.errors import PcRobustError
 from pc_robust_ros.core.model import UncertainModel
 from pc_robust_ros.core.names import Formulation, Method, Objective, Truncation
-from pc_robust_ros.core.simulate import check_sampling
+from pc_robust_ros.core.sampling import check_sampling
 from pc_robust_ros.core.solvers import check_solver
 from pc_robust_ros.core.verify import CONFIDENCE
 
