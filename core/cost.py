@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .checks import check_shape
+from .errors import ArgumentError
 
 __all__ = ['cost_integral']
 
@@ -45,7 +46,7 @@ def cost_integral(t: Any, x: Any, u: Any, Q: Any, R: Any,
 
     Raises
     ------
-    ValueError
+    ArgumentError
         If the shapes do not agree, naming the field.
     """
     tt = np.asarray(t, dtype=float)
@@ -55,14 +56,14 @@ def cost_integral(t: Any, x: Any, u: Any, Q: Any, R: Any,
     if single:
         X, U = X[:, None, :], (U[:, None, :] if U.ndim == 2 else U)
     if tt.ndim != 1 or tt.size < 1:
-        raise ValueError(f't must be a 1-d array of sample times, got shape {tt.shape}')
+        raise ArgumentError(f't must be a 1-d array of sample times, got shape {tt.shape}')
     if tt.size > 1 and not np.all(np.diff(tt) > 0):
-        raise ValueError('t must be strictly increasing')
+        raise ArgumentError('t must be strictly increasing')
     if X.ndim != 3 or X.shape[0] != tt.size:
-        raise ValueError(f'x must have shape ({tt.size}, S, n), got {np.shape(x)}')
+        raise ArgumentError(f'x must have shape ({tt.size}, S, n), got {np.shape(x)}')
     T, S, n = X.shape
     if U.ndim != 3 or U.shape[:2] != (T, S):
-        raise ValueError(f'u must have shape ({T}, {S}, m), got {np.shape(u)}')
+        raise ArgumentError(f'u must have shape ({T}, {S}, m), got {np.shape(u)}')
     m = U.shape[2]
     Qc = check_shape(Q, n, n, 'Q')
     Rc = check_shape(R, m, m, 'R')
@@ -77,6 +78,6 @@ def cost_integral(t: Any, x: Any, u: Any, Q: Any, R: Any,
     if diverged is not None:
         flags = np.asarray(diverged, dtype=bool)
         if flags.shape != (S,):
-            raise ValueError(f'diverged must have shape ({S},), got {flags.shape}')
+            raise ArgumentError(f'diverged must have shape ({S},), got {flags.shape}')
         J = np.where(flags, np.inf, J)
     return J[0] if single else J

@@ -14,13 +14,13 @@ so that a simulation carries no integration error (:mod:`pc_robust_ros.core.simu
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .checks import check_shape
+from .checks import check_sample_time, check_shape
+from .errors import ArgumentError
 from .expm import expm_batched
 from .model import UncertainModel
 from .sampling import check_dt, check_sampling, discrete_plant
@@ -37,25 +37,26 @@ def check_deltas(model: UncertainModel, deltas: Any) -> FloatArray:
     try:
         D = np.asarray(deltas, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f'deltas must be a numeric array of shape (S, {model.d}): {exc}') from None
+        raise ArgumentError(f'deltas must be a numeric array of shape (S, {model.d}): '
+                            f'{exc}') from None
     if D.ndim == 1 and model.d == 1:
         D = D[:, None]
     if D.ndim != 2 or D.shape[1] != model.d or D.shape[0] < 1:
-        raise ValueError(f'deltas must have shape (S, {model.d}) with S >= 1 '
-                         f'(one row per plant, one column per parameter '
-                         f'{", ".join(model.names)}), got {D.shape}')
+        raise ArgumentError(f'deltas must have shape (S, {model.d}) with S >= 1 '
+                            f'(one row per plant, one column per parameter '
+                            f'{", ".join(model.names)}), got {D.shape}')
     if not np.all(np.isfinite(D)):
-        raise ValueError('deltas has entries that are not finite')
+        raise ArgumentError('deltas has entries that are not finite')
     return D
 
 
 def continuous_plant(model: UncertainModel, what: str) -> UncertainModel:
-    """Return the continuous plant of a model, or raise ValueError for a discrete one."""
+    """Return the continuous plant of a model, or raise ArgumentError for a discrete one."""
     if model.hold:
         return model.continuous_model()
     if model.discrete:
-        raise ValueError(f'{what} needs a continuous-time model; the model is discrete-time '
-                         f'with sample time {model.sample_time:g} s')
+        raise ArgumentError(f'{what} needs a continuous-time model; the model is discrete-time '
+                            f'with sample time {model.sample_time:g} s')
     return model
 
 
@@ -64,7 +65,7 @@ def closed_loop(model: UncertainModel, K: Any, deltas: Any) -> FloatArray:
 
     Raises
     ------
-    ValueError
+    ArgumentError
         If ``K`` is not ``m x n`` or ``deltas`` not ``(S, d)``, naming the field.
     """
     Kc = check_shape(K, model.m, model.n, 'K')
@@ -97,7 +98,7 @@ def discretize(model: UncertainModel, K: Any, deltas: Any, dt: float
 
     Raises
     ------
-    ValueError
+    ArgumentError
         If a shape is wrong or ``dt`` is not positive, naming the field, or the model is
         discrete-time.
     """
@@ -136,7 +137,7 @@ def discretize_zoh(model: UncertainModel, deltas: Any, h: float
     ``[Φ Γ]`` are the first n rows of ``expm([[A, B], [0, 0]] h)`` (Van Loan 1978, IEEE
     Trans. Autom. Control 23(3), Theorem 1): no inverse of A, so a singular A is fine.
     A model that holds a continuous one is discretised from that continuous plant; a
-    discrete-time model raises ValueError.
+    discrete-time model raises ArgumentError.
     """
     hh = check_dt(h)
     A, B = continuous_plant(model, 'discretize_zoh').matrices(check_deltas(model, deltas))
@@ -161,9 +162,7 @@ def sampled_loop_exponents(model: UncertainModel, K: Any, deltas: Any, sample_ti
     numpy.ndarray
         Shape ``(S,)``.
     """
-    T = float(sample_time)
-    if not (math.isfinite(T) and T > 0):
-        raise ValueError(f'sample_time must be finite and > 0, got {sample_time!r}')
+    T = check_sample_time(sample_time, positive=True, error=ArgumentError)
     Kc = check_shape(K, model.m, model.n, 'K')
     if discrete_plant(model):
         check_sampling(model, T, T)

@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .checks import check_shape
+from .checks import check_integer, check_shape
+from .errors import ArgumentError
 from .model import UncertainModel
 
 __all__ = ['draw_deltas', 'draw_initial_states', 'check_vector']
@@ -26,8 +27,8 @@ def draw_deltas(rng: np.random.Generator, model: UncertainModel, samples: int) -
     The parameters are independent; column ``k`` is drawn from parameter ``k``.
     """
     if not isinstance(rng, np.random.Generator):
-        raise ValueError(f'rng must be a numpy.random.Generator, got {type(rng).__name__}')
-    S = _check_samples(samples)
+        raise ArgumentError(f'rng must be a numpy.random.Generator, got {type(rng).__name__}')
+    S = check_integer(samples, 'samples', 1)
     return np.column_stack([np.asarray(p.density.sample(rng, S), dtype=float).reshape(S)
                             for p in model.parameters])
 
@@ -37,18 +38,12 @@ def check_vector(x: Any, n: int, name: str) -> FloatArray:
     try:
         v = np.asarray(x, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f'{name} must be a numeric vector of {n} values: {exc}') from None
+        raise ArgumentError(f'{name} must be a numeric vector of {n} values: {exc}') from None
     if v.shape != (n,):
-        raise ValueError(f'{name} must have shape ({n},), got {v.shape}')
+        raise ArgumentError(f'{name} must have shape ({n},), got {v.shape}')
     if not np.all(np.isfinite(v)):
-        raise ValueError(f'{name} has entries that are not finite')
+        raise ArgumentError(f'{name} has entries that are not finite')
     return v
-
-
-def _check_samples(samples: Any) -> int:
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
-        raise ValueError(f'samples must be an integer >= 1, got {samples!r}')
-    return int(samples)
 
 
 def draw_initial_states(rng: np.random.Generator | None, samples: int, n: int,
@@ -69,29 +64,29 @@ def draw_initial_states(rng: np.random.Generator | None, samples: int, n: int,
 
     Raises
     ------
-    ValueError
+    ArgumentError
         Naming the field: an unknown mode, a missing or misshapen ``x0``, a ``cov`` that
         is not ``n x n`` symmetric positive semidefinite, or a missing generator.
     """
-    S = _check_samples(samples)
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f'n must be an integer >= 1, got {n!r}')
+    S = check_integer(samples, 'samples', 1)
+    check_integer(n, 'n', 1)
     if mode == 'fixed':
         if x0 is None:
-            raise ValueError("x0 is required when mode='fixed'")
+            raise ArgumentError("x0 is required when mode='fixed'")
         return np.array(np.broadcast_to(check_vector(x0, n, 'x0'), (S, n)))
     if mode != 'random':
-        raise ValueError(f"mode must be 'fixed' or 'random', got {mode!r}")
+        raise ArgumentError(f"mode must be 'fixed' or 'random', got {mode!r}")
     if not isinstance(rng, np.random.Generator):
-        raise ValueError("rng must be a numpy.random.Generator when mode='random'")
+        raise ArgumentError("rng must be a numpy.random.Generator when mode='random'")
     mean = np.zeros(n) if x0 is None else check_vector(x0, n, 'x0')
     C = np.eye(n) if cov is None else check_shape(cov, n, n, 'cov')
     scale = max(1.0, float(np.abs(C).max()))
     if not np.allclose(C, C.T, rtol=0, atol=1e-12 * scale):
-        raise ValueError('cov must be symmetric')
+        raise ArgumentError('cov must be symmetric')
     w, V = np.linalg.eigh(0.5 * (C + C.T))
     if w.min() < -1e-12 * scale:
-        raise ValueError(f'cov must be positive semidefinite (smallest eigenvalue {w.min():.3g})')
+        raise ArgumentError(f'cov must be positive semidefinite (smallest eigenvalue '
+                            f'{w.min():.3g})')
     # A square root through eigh, not Cholesky, so that a singular covariance works too.
     L = V * np.sqrt(np.clip(w, 0.0, None))
     return mean + rng.standard_normal((S, n)) @ L.T

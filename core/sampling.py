@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from .errors import ArgumentError
 from .model import UncertainModel
 
 __all__ = ['SAMPLE_TIME_RTOL', 'check_dt', 'hold_steps', 'discrete_plant', 'check_sampling']
@@ -27,9 +28,9 @@ def check_dt(dt: Any) -> float:
     try:
         h = float(dt)
     except (TypeError, ValueError):
-        raise ValueError(f'dt must be a number of seconds, got {dt!r}') from None
+        raise ArgumentError(f'dt must be a number of seconds, got {dt!r}') from None
     if not (math.isfinite(h) and h > 0):
-        raise ValueError(f'dt must be finite and > 0, got {dt!r}')
+        raise ArgumentError(f'dt must be finite and > 0, got {dt!r}')
     return h
 
 
@@ -50,7 +51,7 @@ def hold_steps(sample_time: float, dt: float) -> int:
 
     Raises
     ------
-    ValueError
+    ArgumentError
         If ``T`` is negative or not finite, or not a whole multiple of ``dt``, naming
         both: ``controller sample time 0.25 s is not a multiple of dt 0.1 s``.
 
@@ -63,16 +64,16 @@ def hold_steps(sample_time: float, dt: float) -> int:
     try:
         T = float(sample_time)
     except (TypeError, ValueError):
-        raise ValueError(f'controller sample time must be a number of seconds, got '
-                         f'{sample_time!r}') from None
+        raise ArgumentError(f'controller sample time must be a number of seconds, got '
+                            f'{sample_time!r}') from None
     if not (math.isfinite(T) and T >= 0):
-        raise ValueError(f'controller sample time must be finite and >= 0 (0: continuous), '
-                         f'got {sample_time!r}')
+        raise ArgumentError(f'controller sample time must be finite and >= 0 (0: continuous), '
+                            f'got {sample_time!r}')
     if T == 0:
         return 0
     N = round(T / h)
     if N < 1 or abs(T - N * h) > SAMPLE_TIME_RTOL * T:
-        raise ValueError(f'controller sample time {T:g} s is not a multiple of dt {h:g} s')
+        raise ArgumentError(f'controller sample time {T:g} s is not a multiple of dt {h:g} s')
     return int(N)
 
 
@@ -104,7 +105,7 @@ def check_sampling(model: UncertainModel, dt: float, sample_time: float
 
     Raises
     ------
-    ValueError
+    ArgumentError
         If dt does not divide the sample time (:func:`hold_steps`), or, for a
         discrete-time model, if dt or a non-zero sample time is not its period.
     """
@@ -114,9 +115,10 @@ def check_sampling(model: UncertainModel, dt: float, sample_time: float
         return (float(sample_time) if N else 0.0), N
     Tm = model.sample_time
     if abs(h - Tm) > SAMPLE_TIME_RTOL * Tm:
-        raise ValueError(f'the model is discrete-time with sample time {Tm:g} s: dt must be '
-                         f'{Tm:g} s, got {h:g} s')
+        raise ArgumentError(f'the model is discrete-time with sample time {Tm:g} s: dt must be '
+                            f'{Tm:g} s, got {h:g} s')
     if N and abs(float(sample_time) - Tm) > SAMPLE_TIME_RTOL * Tm:
-        raise ValueError(f'the model is discrete-time with sample time {Tm:g} s: the '
-                         f'controller sample time must be {Tm:g} s, got {float(sample_time):g} s')
+        raise ArgumentError(f'the model is discrete-time with sample time {Tm:g} s: the '
+                            f'controller sample time must be {Tm:g} s, got '
+                            f'{float(sample_time):g} s')
     return Tm, 1

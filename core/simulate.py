@@ -45,9 +45,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .checks import check_shape
+from .checks import check_integer, check_shape
 from .cost import cost_integral
 from .discretize import check_deltas, discretize, discretize_zoh, sampled_loop_exponents
+from .errors import ArgumentError
 from .model import UncertainModel
 from .sampling import check_dt, check_sampling, discrete_plant
 
@@ -64,15 +65,15 @@ def _check_x0(x0: Any, samples: int, n: int) -> FloatArray:
     try:
         X = np.asarray(x0, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f'x0 must be a numeric array of shape ({n},) or ({samples}, {n}): '
-                         f'{exc}') from None
+        raise ArgumentError(f'x0 must be a numeric array of shape ({n},) or ({samples}, {n}): '
+                            f'{exc}') from None
     if X.shape == (n,):
         X = np.broadcast_to(X, (samples, n))
     if X.shape != (samples, n):
-        raise ValueError(f'x0 must have shape ({n},) (one state for every plant) or '
-                         f'({samples}, {n}) (one per plant), got {X.shape}')
+        raise ArgumentError(f'x0 must have shape ({n},) (one state for every plant) or '
+                            f'({samples}, {n}) (one per plant), got {X.shape}')
     if not np.all(np.isfinite(X)):
-        raise ValueError('x0 has entries that are not finite')
+        raise ArgumentError('x0 has entries that are not finite')
     return np.array(X, dtype=float)
 
 
@@ -142,9 +143,9 @@ class BatchSimulator:
         try:
             div = float(divergence)
         except (TypeError, ValueError):
-            raise ValueError(f'divergence must be a number > 1, got {divergence!r}') from None
+            raise ArgumentError(f'divergence must be a number > 1, got {divergence!r}') from None
         if not (math.isfinite(div) and div > 1):
-            raise ValueError(f'divergence must be finite and > 1, got {divergence!r}')
+            raise ArgumentError(f'divergence must be finite and > 1, got {divergence!r}')
         self.samples, self.n, self.m = D.shape[0], model.n, model.m
         self._x = _check_x0(x0, self.samples, self.n)
         self.Gamma: FloatArray | None = None
@@ -304,11 +305,10 @@ def simulate(model: UncertainModel, K: Any, deltas: Any, x0: Any, dt: float, ste
 
     Raises
     ------
-    ValueError
+    ArgumentError
         If an input has the wrong shape or value, naming the field.
     """
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
-        raise ValueError(f'steps must be an integer >= 0, got {steps!r}')
+    check_integer(steps, 'steps', 0)
     sim = BatchSimulator(model, K, deltas, x0, dt, divergence=divergence,
                          sample_time=sample_time)
     S, n = sim.samples, sim.n
