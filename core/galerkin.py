@@ -22,9 +22,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ArgumentError, ModelError
-from .model import DependenceTerm, UncertainModel
+from .model import UncertainModel
 from .pc import PolynomialChaos
 from .region import hull_vertices
+from .structure import DependenceTerm
 from .zoh import ZohTerm
 
 __all__ = ['GalerkinModel', 'galerkin']

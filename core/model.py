@@ -35,8 +35,10 @@ from .checks import check_sample_time, check_shape
 from .densities import Density, parse_density
 from .errors import ModelError
 from .expr import Expr, ExpressionError, parse_expression, shorten
+from .structure import DependenceTerm, Structure
+from .zoh import zoh, zoh_structure
 
-__all__ = ['RandomParameter', 'DependenceTerm', 'Structure', 'UncertainModel']
+__all__ = ['RandomParameter', 'UncertainModel', 'parse_matrix']
 
 FloatArray = NDArray[np.float64]
 
@@ -47,90 +49,6 @@ class RandomParameter:
 
     name: str
     density: Density
-
-
-@dataclass(frozen=True)
-class DependenceTerm:
-    """One term ``g(Δ) (A_k, B_k)`` of the model's dependence on Δ.
-
-    Attributes
-    ----------
-    label
-        Human-readable form of ``g``, e.g. ``d`` or ``d1*d2**2``.
-    exponents
-        For a monomial, the exponent of each parameter; None otherwise.
-    expr
-        For a non-polynomial term, the entry expression that is ``g``.
-    A, B
-        The coefficient matrices.
-    """
-
-    label: str
-    exponents: tuple[int, ...] | None
-    expr: Expr | None
-    A: FloatArray
-    B: FloatArray
-
-    def evaluate(self, points: FloatArray, names: Sequence[str]) -> FloatArray:
-        """Evaluate ``g`` at points of shape ``(q, d)``."""
-        pts = np.asarray(points, dtype=float).reshape(-1, len(names))
-        if self.exponents is not None:
-            out = np.ones(pts.shape[0])
-            for k, e in enumerate(self.exponents):
-                if e:
-                    out = out * pts[:, k] ** e
-            return out
-        assert self.expr is not None
-        env = {n: pts[:, k] for k, n in enumerate(names)}
-        return np.broadcast_to(self.expr.evaluate(env), (pts.shape[0],)).astype(float)
-
-    def degrees(self) -> tuple[int, ...] | None:
-        """Return the per-parameter degree of ``g``, or None if not a polynomial."""
-        return self.exponents
-
-
-@dataclass(frozen=True)
-class Structure:
-    """The split ``A(Δ) = A_0 + sum_k g_k(Δ) A_k`` (and B likewise)."""
-
-    A0: FloatArray
-    B0: FloatArray
-    terms: tuple[DependenceTerm, ...]
-
-    @property
-    def affine(self) -> bool:
-        """Return True when every ``g_k`` is one parameter to the first power."""
-        return all(t.exponents is not None and sum(t.exponents) == 1 for t in self.terms)
-
-    @property
-    def polynomial(self) -> bool:
-        """Return True when every entry is a polynomial in Δ."""
-        return all(t.exponents is not None for t in self.terms)
-
-    def coefficients(self, points: FloatArray, names: Sequence[str]) -> FloatArray:
-        """Return ``g_k`` at each point: shape ``(q, r)`` for ``r`` terms."""
-        pts = np.asarray(points, dtype=float).reshape(-1, len(names))
-        if not self.terms:
-            return np.zeros((pts.shape[0], 0))
-        return np.column_stack([t.evaluate(pts, names) for t in self.terms])
-
-    def matrices(self, g: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Return A and B for coefficient rows ``g`` of shape ``(q, r)``.
-
-        Returns
-        -------
-        A, B : numpy.ndarray
-            Shapes ``(q, n, n)`` and ``(q, n, m)``.
-        """
-        g = np.asarray(g, dtype=float)
-        if g.ndim != 2:
-            g = g.reshape(-1, len(self.terms))
-        A = np.broadcast_to(self.A0, (g.shape[0], *self.A0.shape)).copy()
-        B = np.broadcast_to(self.B0, (g.shape[0], *self.B0.shape)).copy()
-        for k, t in enumerate(self.terms):
-            A += g[:, k, None, None] * t.A
-            B += g[:, k, None, None] * t.B
-        return A, B
 
 
 def _exponent_label(e: tuple[int, ...], names: Sequence[str]) -> str:
@@ -341,8 +259,6 @@ class UncertainModel:
     def structure(self) -> Structure:
         """Return the split of A(Δ), B(Δ) into constant and Δ-dependent terms."""
         if self.hold:
-            from .zoh import zoh_structure
-
             return zoh_structure(self.continuous_model(), self.sample_time)
         n, m, names = self.n, self.m, self.names
         A0, B0 = np.zeros((n, n)), np.zeros((n, m))
@@ -397,8 +313,6 @@ class UncertainModel:
         """
         pts = np.asarray(points, dtype=float).reshape(-1, self.d)
         if self.hold:
-            from .zoh import zoh
-
             return zoh(*self.continuous_model().matrices(pts), self.sample_time)
         s = self.structure
         A, B = s.matrices(s.coefficients(pts, self.names))

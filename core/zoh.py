@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from .errors import ModelError
 from .expm import expm_batched
-from .model import DependenceTerm, Structure
+from .structure import DependenceTerm, Structure
 
 if TYPE_CHECKING:
     from .model import UncertainModel
