@@ -553,7 +553,7 @@ def parse_density(text: str) -> Density:
 
     Raises
     ------
-    ValueError
+    ModelError
         On an unknown name, a wrong number of arguments or invalid values.
     """
     if not isinstance(text, str):

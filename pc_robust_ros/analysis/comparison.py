@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pc_robust_ros.core.cost import cost_integral
+from pc_robust_ros.core.errors import PcRobustError
 from pc_robust_ros.core.result import design_name, to_jsonable
 from pc_robust_ros.params import SIM_SETTINGS
 from pc_robust_ros.runs.simulation import controller_label
@@ -211,7 +212,7 @@ def analyze_run(data: RunData, *, tail: float = DEFAULT_TAIL, label: str | None 
     if model is not None and K is not None and D is not None:
         try:
             mre = loop_exponents(model, K, D, T)
-        except ValueError as exc:
+        except PcRobustError as exc:
             warnings.append(f'the closed loops cannot be formed: {exc}')
     diverged = None
     div_step = None
@@ -303,7 +304,7 @@ def analyze_run(data: RunData, *, tail: float = DEFAULT_TAIL, label: str | None 
             try:
                 lyap = (sampled_lyapunov_costs(model, K, D, X0, T) if T else
                         lyapunov_costs(model, K, D, X0))
-            except ValueError as exc:
+            except (PcRobustError, np.linalg.LinAlgError) as exc:
                 warnings.append(f'no infinite-horizon cost: {exc}')
             else:
                 cost_summary['lyapunov_mean'] = float(lyap.mean()) if np.isfinite(
@@ -406,7 +407,7 @@ def compare(paths: Iterable[str | os.PathLike[str]], *, tail: float = DEFAULT_TA
         If ``tail`` is not in (0, 1].
     """
     if not 0 < tail <= 1:
-        raise ValueError(f'--tail must be in (0, 1], got {tail!r}')
+        raise CompareError(f'--tail must be in (0, 1], got {tail!r}')
     runs = [read_run(p) for p in paths]
     if not runs:
         raise CompareError('no runs given')

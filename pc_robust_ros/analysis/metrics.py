@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pc_robust_ros.core.discretize import discretize_zoh, sampled_loop_exponents
+from pc_robust_ros.core.errors import ArgumentError
 from pc_robust_ros.core.expm import expm_batched
 from pc_robust_ros.core.model import UncertainModel
 from pc_robust_ros.core.verify import lyapunov_solutions
@@ -90,7 +91,7 @@ def fit_decay_rate(t: Any, mean_square: Any, tail: float = DEFAULT_TAIL) -> dict
         three positive values fall in the window.
     """
     if not 0 < tail <= 1:
-        raise ValueError(f'tail must be in (0, 1], got {tail!r}')
+        raise ArgumentError(f'tail must be in (0, 1], got {tail!r}')
     tt = np.asarray(t, dtype=float)
     ms = np.asarray(mean_square, dtype=float)
     out: dict[str, Any] = {'rate': None, 'intercept': None, 't_start': None, 't_end': None,
@@ -195,12 +196,12 @@ def sampled_lyapunov_costs(model: UncertainModel, K: Any, deltas: Any, x0: Any,
 
     Raises
     ------
-    ValueError
+    ArgumentError
         For a discrete-time model (it has no integral between its samples).
     """
     plant = model.continuous_model() if model.hold else model
     if plant.discrete:
-        raise ValueError('a discrete-time model has no continuous cost between its samples')
+        raise ArgumentError('a discrete-time model has no continuous cost between its samples')
     D = np.asarray(deltas, dtype=float).reshape(-1, model.d)
     X0 = np.asarray(x0, dtype=float)
     # In chunks of plants: the Van Loan exponential's temporaries are (S, 2(n+m), 2(n+m)).

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pc_robust_ros.core.errors import PcRobustError
 from pc_robust_ros.core.model import UncertainModel
 from pc_robust_ros.params import ConfigError, model_from_parameters
 from pc_robust_ros.runs import RunLogError, RunReader
@@ -44,7 +45,7 @@ __all__ = ['CompareError', 'RunData', 'read_run']
 FloatArray = NDArray[np.float64]
 
 
-class CompareError(ValueError):
+class CompareError(PcRobustError, ValueError):
     """A path that does not hold a simulator run (missing, not MCAP, no run topics)."""
 
 
@@ -166,7 +167,7 @@ def _model_from_metadata(record: Mapping[str, str], warnings: list[str]
         return None, recorded
     try:
         model = model_from_parameters(params)
-    except (ConfigError, ValueError) as exc:
+    except ConfigError as exc:
         warnings.append(f'the model record does not build a model ({exc})')
         return None, recorded
     if recorded is not None and model.hash != recorded:
@@ -194,7 +195,7 @@ def _series(reader: Any, topic: str, labels: Sequence[str] | None, warnings: lis
         return None
     try:
         s = reader.series(topic, labels=labels)
-    except (RunLogError, ValueError) as exc:
+    except PcRobustError as exc:
         warnings.append(f'topic {topic} is unreadable ({exc})')
         return None
     return s if len(s.log_time_ns) else None

@@ -54,7 +54,7 @@ def setting_type(setting: Setting) -> Callable[[str], Any]:
     def parse(text: str) -> Any:
         try:
             return setting.check(text)
-        except ValueError as exc:
+        except ConfigError as exc:
             raise argparse.ArgumentTypeError(str(exc)) from None
 
     parse.__name__ = setting.type

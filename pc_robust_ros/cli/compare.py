@@ -15,10 +15,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from pc_robust_ros.analysis import DEFAULT_TAIL, CompareError, compare
+from pc_robust_ros.analysis import DEFAULT_TAIL, compare
+from pc_robust_ros.core.errors import PcRobustError
 from pc_robust_ros.report.compare_outputs import CSV_NAME, JSON_NAME, REPORT_NAME, write_outputs
 from pc_robust_ros.report.compare_plots import PLOT_NAMES
 from pc_robust_ros.report.tables import format_tables
+
+from .common import UsageError
 
 __all__ = ['add_arguments', 'run', 'latest_runs', 'DEFAULT_OUT']
 
@@ -51,13 +54,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def latest_runs(dirs: list[Path], count: int) -> list[Path]:
     """Return the ``count`` newest run directories (with a metadata.yaml) of one directory."""
     if count < 1:
-        raise ValueError(f'--latest must be >= 1, got {count}')
+        raise UsageError(f'--latest must be >= 1, got {count}')
     if len(dirs) != 1 or not dirs[0].is_dir():
-        raise ValueError('--latest takes one directory that holds runs')
+        raise UsageError('--latest takes one directory that holds runs')
     found = sorted((p for p in dirs[0].iterdir() if (p / 'metadata.yaml').is_file()),
                    key=lambda p: ((p / 'metadata.yaml').stat().st_mtime, p.name))
     if len(found) < count:
-        raise ValueError(f'{dirs[0]} holds {len(found)} finished runs, fewer than {count}')
+        raise UsageError(f'{dirs[0]} holds {len(found)} finished runs, fewer than {count}')
     return found[-count:]
 
 
@@ -80,11 +83,11 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, 'latest', None) is not None:
         try:
             runs = latest_runs(runs, args.latest)
-        except ValueError as exc:
+        except UsageError as exc:
             return _error(str(exc))
     try:
         comp = compare(runs, tail=args.tail)
-    except (CompareError, ValueError) as exc:
+    except PcRobustError as exc:
         return _error(str(exc))
     try:
         files, warnings = write_outputs(comp, args.out, plots=args.plots)

@@ -27,9 +27,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from pc_robust_ros.core.errors import PcRobustError
+
 from .common import params_arg, params_file
 
-__all__ = ['DESIGNS', 'run_demo', 'add_arguments', 'run']
+__all__ = ['DESIGNS', 'DemoError', 'run_demo', 'add_arguments', 'run']
 
 #: The synthesis nodes of the demo, as in config/nodes.yaml.
 DESIGNS = ('pc_synthesis', 'mc_synthesis', 'wc_synthesis', 'pcd_synthesis')
@@ -38,6 +40,10 @@ _SIM = 'f16_sim'
 _SIM_ZOH = 'f16_sim_zoh'
 #: Runs of the demo: one per continuous design, two under sampled control.
 _RUNS = 5
+
+
+class DemoError(PcRobustError, RuntimeError):
+    """A step of the demo that failed: a node exited, a service or a run did not come."""
 
 
 def _environment() -> dict[str, str]:
@@ -69,7 +75,7 @@ class _Processes:
         for name, proc, _ in self.procs:
             if proc.poll() is not None:
                 text = (self.log_dir / f'{name}.log').read_text(errors='replace')[-2000:]
-                raise RuntimeError(f'{name} exited with code {proc.returncode}:\n{text}')
+                raise DemoError(f'{name} exited with code {proc.returncode}:\n{text}')
 
     def stop(self) -> list[tuple[str, int | None]]:
         codes = []
@@ -159,7 +165,7 @@ def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float 
             while not cli.wait_for_service(timeout_sec=0.5):
                 procs.check()
                 if time.monotonic() > end:
-                    raise RuntimeError(f'/{name}/synthesize did not appear within 60 s')
+                    raise DemoError(f'/{name}/synthesize did not appear within 60 s')
         time.sleep(1.0)  # let the simulator's subscriptions match the gain topics
         print('synthesis over ROS (std_srvs/Trigger on ~/synthesize):')
         for name, cli in clients.items():
@@ -169,11 +175,11 @@ def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float 
                 rclpy.spin_once(node, timeout_sec=0.1)
                 procs.check()
                 if time.monotonic() > end:
-                    raise RuntimeError(f'/{name}/synthesize did not answer within 120 s')
+                    raise DemoError(f'/{name}/synthesize did not answer within 120 s')
             res = fut.result()
             print(f'  {name:14s} {"ok " if res.success else "FAILED"} {res.message}')
             if not res.success:
-                raise RuntimeError(f'{name} refused to synthesize: {res.message}')
+                raise DemoError(f'{name} refused to synthesize: {res.message}')
         end = time.monotonic() + 10
         while len(gains) < len(DESIGNS) and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -192,7 +198,7 @@ def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float 
         while len(runs) < _RUNS:
             procs.check()
             if time.monotonic() > end:
-                raise RuntimeError(f'only {len(runs)} of {_RUNS} runs were logged in time')
+                raise DemoError(f'only {len(runs)} of {_RUNS} runs were logged in time')
             rclpy.spin_once(node, timeout_sec=0.2)
             runs = _new_runs(runs_dir, before)
         for r in runs:
@@ -201,10 +207,13 @@ def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float 
         print('interrupted: stopping the nodes', file=sys.stderr)
         procs.stop()
         return 130
-    except RuntimeError as exc:
+    except DemoError as exc:
         print(f'pc-robust demo: error: {exc}', file=sys.stderr)
         procs.stop()
         return 1
+    except BaseException:
+        procs.stop()  # an unexpected error: it surfaces, and the nodes do not outlive it
+        raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -1,7 +1,7 @@
 """``pc-robust figure``: reproduce the seed paper's figure, PC against Monte Carlo.
 
 Wired into the ``pc-robust`` command line through :func:`add_arguments` and :func:`run`.
-Bad option values raise ValueError with a one-line message naming the option.
+Bad option values raise UsageError with a one-line message naming the option.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pc_robust_ros.sweep.headline import format_headline, headline, size_statist
 from pc_robust_ros.sweep.solve_log import CSV_NAME
 from pc_robust_ros.sweep.specs import MAX_REPEATS, sweep_specs
 
-from .common import params_arg, read_files
+from .common import UsageError, params_arg, read_files
 
 __all__ = ['add_arguments', 'run', 'parse_orders', 'parse_samples', 'DEFAULT_ORDERS',
            'DEFAULT_SAMPLES', 'DEFAULT_OUT', 'SUMMARY_NAME']
@@ -35,7 +35,7 @@ def _int(text: str, option: str) -> int:
     try:
         return int(text.strip())
     except ValueError:
-        raise ValueError(f'{option}: {text.strip()!r} is not an integer') from None
+        raise UsageError(f'{option}: {text.strip()!r} is not an integer') from None
 
 
 def parse_orders(text: str, option: str = '--orders') -> list[int]:
@@ -43,27 +43,27 @@ def parse_orders(text: str, option: str = '--orders') -> list[int]:
 
     Raises
     ------
-    ValueError
+    UsageError
         Naming ``option``, on a malformed list, a reversed range or an order < 0.
     """
     out: set[int] = set()
     if not text.strip():
-        raise ValueError(f'{option}: empty list')
+        raise UsageError(f'{option}: empty list')
     for part in text.split(','):
         part = part.strip()
         if not part:
-            raise ValueError(f'{option}: empty item in {text!r}')
+            raise UsageError(f'{option}: empty item in {text!r}')
         lo_txt, dash, hi_txt = part.partition('-')
         if dash and lo_txt.strip():
             lo, hi = _int(lo_txt, option), _int(hi_txt, option)
             if hi < lo:
-                raise ValueError(f'{option}: range {part!r} is reversed')
+                raise UsageError(f'{option}: range {part!r} is reversed')
             out.update(range(lo, hi + 1))
         else:
             out.add(_int(part, option))
     bad = [o for o in out if o < 0]
     if bad:
-        raise ValueError(f'{option}: orders must be >= 0, got {min(bad)}')
+        raise UsageError(f'{option}: orders must be >= 0, got {min(bad)}')
     return sorted(out)
 
 
@@ -72,18 +72,18 @@ def parse_samples(text: str, option: str = '--samples') -> list[int]:
 
     Raises
     ------
-    ValueError
+    UsageError
         Naming ``option``, on a malformed list or a size < 1.
     """
     if not text.strip():
-        raise ValueError(f'{option}: empty list')
+        raise UsageError(f'{option}: empty list')
     out = set()
     for part in text.split(','):
         if not part.strip():
-            raise ValueError(f'{option}: empty item in {text!r}')
+            raise UsageError(f'{option}: empty item in {text!r}')
         v = _int(part, option)
         if v < 1:
-            raise ValueError(f'{option}: sample sizes must be >= 1, got {v}')
+            raise UsageError(f'{option}: sample sizes must be >= 1, got {v}')
         out.add(v)
     return sorted(out)
 
@@ -119,12 +119,12 @@ def _check(args: argparse.Namespace) -> tuple[list[int], list[int]]:
     orders = parse_orders(args.orders)
     samples = parse_samples(args.samples)
     if not 1 <= args.repeats <= MAX_REPEATS:
-        raise ValueError(f'--repeats must be between 1 and {MAX_REPEATS} (seeds 1000 S + '
+        raise UsageError(f'--repeats must be between 1 and {MAX_REPEATS} (seeds 1000 S + '
                          f'repeat must not collide), got {args.repeats}')
     if args.workers is not None and args.workers < 1:
-        raise ValueError(f'--workers must be >= 1, got {args.workers}')
+        raise UsageError(f'--workers must be >= 1, got {args.workers}')
     if args.scheduler is not None and '://' not in args.scheduler:
-        raise ValueError(f'--scheduler must be an address such as tcp://host:8786, '
+        raise UsageError(f'--scheduler must be an address such as tcp://host:8786, '
                          f'got {args.scheduler!r}')
     return orders, samples
 
@@ -139,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
 
     Raises
     ------
-    ValueError
+    UsageError
         On bad option values, naming the option.
     """
     orders, samples = _check(args)

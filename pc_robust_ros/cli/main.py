@@ -95,7 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (PcRobustError, ValueError, FileNotFoundError) as exc:
+    except PcRobustError as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f'pc-robust {args.command}: error: {msg}', file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -18,7 +18,7 @@ from pathlib import Path
 from pc_robust_ros.nodes.replay import WINDOW_BYTES
 from pc_robust_ros.runs import RunReader
 
-from .common import number
+from .common import UsageError, number
 
 __all__ = ['add_arguments', 'run']
 
@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
     Raises
     ------
-    ValueError
+    UsageError
         On a topic that is not in the run, or a run without messages.
     RunLogError
         If the run cannot be read.
@@ -61,12 +61,12 @@ def run(args: argparse.Namespace) -> int:
     if args.topics:
         missing = [t for t in args.topics if t not in topics]
         if missing:
-            raise ValueError(f'{missing[0]} is not in the run (topics: {", ".join(topics)})')
+            raise UsageError(f'{missing[0]} is not in the run (topics: {", ".join(topics)})')
         topics = {t: topics[t] for t in args.topics}
     messages = [(m.log_time_ns, m.topic, bytes(m.payload))
                 for m in reader.messages(list(topics), decode=False)]
     if not messages:
-        raise ValueError('the run holds no messages to replay')
+        raise UsageError('the run holds no messages to replay')
     print(f'replaying {len(messages)} messages on {len(topics)} topics from {reader.path} '
           f'at rate {args.rate:g}', file=sys.stderr)
     from pc_robust_ros.nodes.replay import replay

@@ -20,6 +20,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from pc_robust_ros.params import Setting
+from pc_robust_ros.runs.errors import MessageError
 
 __all__ = ['LATCHED', 'VOLATILE', 'REQUESTS', 'matrix_to_msg', 'msg_to_matrix', 'descriptor',
            'plain', 'subscribe_latched_and_volatile']
@@ -93,31 +94,31 @@ def msg_to_matrix(msg: Float64MultiArray, labels: Sequence[str] = ('rows', 'cols
 
     Raises
     ------
-    ValueError
+    MessageError
         When the layout is not two dimensions with the given labels, consistent
         sizes and strides, offset 0 and matching data length, or when ``shape``
         is given and differs.
     """
     dims = list(msg.layout.dim)
     if len(dims) != 2:
-        raise ValueError(f'layout must have 2 dimensions ({labels[0]}, {labels[1]}), '
-                         f'got {len(dims)}')
+        raise MessageError(f'layout must have 2 dimensions ({labels[0]}, {labels[1]}), '
+                           f'got {len(dims)}')
     got = (dims[0].label, dims[1].label)
     if tuple(labels) != got:
-        raise ValueError(f'layout labels must be {tuple(labels)}, got {got}')
+        raise MessageError(f'layout labels must be {tuple(labels)}, got {got}')
     rows, cols = int(dims[0].size), int(dims[1].size)
     if dims[0].stride != rows * cols or dims[1].stride != cols:
-        raise ValueError(f'layout strides must be ({rows * cols}, {cols}) for a row-major '
-                         f'{rows}x{cols} matrix, got ({dims[0].stride}, {dims[1].stride})')
+        raise MessageError(f'layout strides must be ({rows * cols}, {cols}) for a row-major '
+                           f'{rows}x{cols} matrix, got ({dims[0].stride}, {dims[1].stride})')
     if msg.layout.data_offset != 0:
-        raise ValueError(f'layout data_offset must be 0, got {msg.layout.data_offset}')
+        raise MessageError(f'layout data_offset must be 0, got {msg.layout.data_offset}')
     data = np.asarray(msg.data, dtype=float)
     if data.size != rows * cols:
-        raise ValueError(f'data has {data.size} values, the layout says {rows}x{cols}')
+        raise MessageError(f'data has {data.size} values, the layout says {rows}x{cols}')
     if not np.all(np.isfinite(data)):
-        raise ValueError('data has values that are not finite')
+        raise MessageError('data has values that are not finite')
     if shape is not None and (rows, cols) != tuple(shape):
-        raise ValueError(f'matrix must be {shape[0]}x{shape[1]}, got {rows}x{cols}')
+        raise MessageError(f'matrix must be {shape[0]}x{shape[1]}, got {rows}x{cols}')
     return data.reshape(rows, cols)
 
 

@@ -24,9 +24,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from pc_robust_ros.core.errors import PcRobustError
 from pc_robust_ros.core.model import UncertainModel
 from pc_robust_ros.params import (
     MODEL_KEYS,
@@ -186,13 +188,19 @@ class NodeParameters:
             raise ConfigError(f'unknown parameter {unknown[0]!r} for {node.get_name()}; '
                               'known: model.* keys and ' + ', '.join(sorted(self.names)))
         defaults = read_parameters(default_params_file())
-        for key, (_, text) in MODEL_KEYS.items():
-            node.declare_parameter(key, defaults.get(key, ''), ParameterDescriptor(
-                description=text, dynamic_typing=True))
-        for s in self.table:
-            # An optional setting (default None) is declared as '' and may be given any type.
-            node.declare_parameter(s.name, '' if s.default is None else s.default,
-                                   descriptor(s))
+        try:
+            for key, (_, text) in MODEL_KEYS.items():
+                node.declare_parameter(key, defaults.get(key, ''), ParameterDescriptor(
+                    description=text, dynamic_typing=True))
+            for s in self.table:
+                # An optional setting (default None) is declared as '' and may be given any
+                # type.
+                node.declare_parameter(s.name, '' if s.default is None else s.default,
+                                       descriptor(s))
+        except (ParameterException, TypeError) as exc:
+            # rclpy refuses a start-up value of another type than the declared one, or one
+            # that no parameter can hold: at this edge, a ConfigError with rclpy's words.
+            raise ConfigError(str(exc)) from None
 
     def snapshot(self) -> Snapshot:
         """Return the parameters as they are now (a consistent set)."""
@@ -229,7 +237,7 @@ class NodeParameters:
                     value = setting.check(plain(p.value))
                     if value is not None:
                         p = Parameter(p.name, value=value)
-                except ValueError:
+                except ConfigError:
                     pass  # judged (and refused, naming the rule) in _on_set
             out.append(p)
             if p.name == _MODEL_FILE and isinstance(p.value, str) and p.value \
@@ -253,7 +261,7 @@ class NodeParameters:
             for p in params:
                 if p.name in self.fixed or (self.model_fixed and (
                         p.name in MODEL_KEYS or p.name == _MODEL_FILE)):
-                    raise ValueError(f'{p.name} {self.fixed_reason}')
+                    raise ConfigError(f'{p.name} {self.fixed_reason}')
                 if p.name in self.names:
                     settings[p.name] = value = check_setting(self.table, p.name, plain(p.value))
                     if p.name == _MODEL_FILE and value:
@@ -262,7 +270,7 @@ class NodeParameters:
             model = self.model if proposed is None else model_from_parameters(proposed)
             if self._rules is not None:
                 self._rules(settings, model)
-        except (ConfigError, ValueError) as exc:
+        except PcRobustError as exc:
             self._keep_types(p.name for p in params)
             return SetParametersResult(successful=False, reason=str(exc))
         except Exception as exc:  # noqa: BLE001 - a bug must not take the node down
@@ -310,7 +318,6 @@ def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
     """
     import rclpy
     from rclpy._rclpy_pybind11 import RCLError
-    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
@@ -330,8 +337,9 @@ def run_node(make_node: Callable[[], Any], prog: str, num_threads: int,
         except Exception as exc:
             if stop.is_set() or not rclpy.ok():
                 return 0  # a stop asked for while the node was being built
-            if not isinstance(exc, (ConfigError, ValueError, TypeError, ParameterException,
-                                    RCLError)):
+            # Ours are PcRobustError; rcl's own (a malformed --ros-args, a params file it
+            # cannot parse) come as RCLError from the node's constructor.
+            if not isinstance(exc, (PcRobustError, RCLError)):
                 raise
             # Every start-up parameter error: one line, exit 2, no traceback.
             print(f'{prog}: error: {str(exc).splitlines()[0]}', file=sys.stderr)

@@ -33,6 +33,7 @@ from collections.abc import Mapping, Sequence
 from typing import IO, Any
 
 from pc_robust_ros.runs import TopicInfo
+from pc_robust_ros.runs.errors import MessageError
 
 __all__ = ['replay', 'qos_of', 'publisher_qos', 'message_class', 'loss_warnings',
            'WINDOW_BYTES']
@@ -76,11 +77,11 @@ def message_class(type_name: str) -> Any:
     """Return the Python class of a ROS message type such as ``std_msgs/msg/String``."""
     parts = type_name.split('/')
     if len(parts) != 3 or parts[1] != 'msg':
-        raise ValueError(f'not a message type name: {type_name!r}')
+        raise MessageError(f'not a message type name: {type_name!r}')
     try:
         return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])
     except (ImportError, AttributeError):
-        raise ValueError(f'message type {type_name!r} is not installed') from None
+        raise MessageError(f'message type {type_name!r} is not installed') from None
 
 
 #: The node name of an endpoint whose node's graph information has not arrived yet.

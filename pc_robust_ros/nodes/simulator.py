@@ -49,10 +49,12 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from pc_robust_ros import __version__
 from pc_robust_ros.core.draws import draw_deltas, draw_initial_states
+from pc_robust_ros.core.errors import PcRobustError
 from pc_robust_ros.core.sampling import check_sampling
 from pc_robust_ros.core.simulate import BatchSimulator
 from pc_robust_ros.params import SIM_SETTINGS, ConfigError, check_sim_settings
 from pc_robust_ros.runs import RunLogError
+from pc_robust_ros.runs.errors import MessageError
 from pc_robust_ros.runs.schema import INPUT_LABELS, SAMPLE_LABELS, STATE_LABELS
 from pc_robust_ros.runs.simulation import (
     SimulationLog,
@@ -157,16 +159,16 @@ class SimulatorNode(Node):
                      design: str) -> tuple[float, float]:
         """Return the controller sample time to run (0: continuous) and the design's own.
 
-        Raises ValueError, naming both, when dt does not divide it, or when the report's
-        ``sample_time`` is not a number of seconds.
+        Raises ArgumentError, naming both, when dt does not divide it, or MessageError
+        when the report's ``sample_time`` is not a number of seconds.
         """
         design_T = 0.0
         value = None if report is None else report.get('sample_time')
         if value is not None:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or \
                     not math.isfinite(value) or value < 0:
-                raise ValueError(f'the design report\'s sample_time must be a number of '
-                                 f'seconds >= 0, got {value!r}')
+                raise MessageError(f'the design report\'s sample_time must be a number of '
+                                   f'seconds >= 0, got {value!r}')
             design_T = float(value)
         asked = float(settings['controller_sample_time'])
         used = design_T if design_T > 0 else asked
@@ -215,7 +217,7 @@ class SimulatorNode(Node):
             cov = np.reshape(settings['x0_cov'], (n, n))
         try:
             x0s = draw_initial_states(rng, settings['samples'], n, settings['x0_mode'], x0, cov)
-        except ValueError as exc:
+        except PcRobustError as exc:
             raise ConfigError(str(exc)) from None
         return deltas, x0s
 
@@ -227,7 +229,7 @@ class SimulatorNode(Node):
     def _on_gain(self, topic: str, msg: Float64MultiArray) -> None:
         try:
             K = msg_to_matrix(msg, shape=(self._model.m, self._model.n))
-        except ValueError as exc:
+        except PcRobustError as exc:
             reason = f'gain on {topic} rejected, no run started: {exc}'
             self.get_logger().error(reason)
             with self._lock:
@@ -303,7 +305,7 @@ class SimulatorNode(Node):
         design = design_label(run.topic, report)
         try:
             sample_time, design_sample_time = self._sample_time(report, settings, design)
-        except ValueError as exc:
+        except PcRobustError as exc:
             self._skip(design, run.topic, exc)
             return
         if sample_time and not design_sample_time:

@@ -32,12 +32,12 @@ TERMINATE_S = 5.0
 
 def solve_job(model_params: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any]:
     """Run one synthesis (in the worker process); return the result as JSON values."""
-    from pc_robust_ros.core import SynthesisError, design
+    from pc_robust_ros.core import PcRobustError, design
 
     model = model_from_parameters(model_params)
     try:
         r = design(model, settings['method'], **design_arguments(settings))
-    except (SynthesisError, ValueError) as exc:
+    except PcRobustError as exc:
         return {'status': Status.ERROR.value, 'reason': str(exc), 'K': None}
     except MemoryError as exc:
         return {'status': Status.ERROR.value, 'K': None,

@@ -36,8 +36,9 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
+from pc_robust_ros.core.errors import PcRobustError
 from pc_robust_ros.core.names import Status
-from pc_robust_ros.params import SYNTHESIS_SETTINGS, ConfigError, check_synthesis_settings
+from pc_robust_ros.params import SYNTHESIS_SETTINGS, check_synthesis_settings
 
 from .messages import LATCHED, REQUESTS, matrix_to_msg
 from .parameters import NodeParameters, run_node
@@ -263,7 +264,7 @@ class SynthesisLifecycleNode(_Synthesis, LifecycleNode):
         """Validate the parameters, build the model, start the worker."""
         try:
             self._params.load()
-        except (ConfigError, ValueError) as exc:
+        except PcRobustError as exc:
             self.get_logger().error(f'configure failed: {str(exc).splitlines()[0]}')
             return TransitionCallbackReturn.FAILURE
         self._open(self.create_lifecycle_publisher)

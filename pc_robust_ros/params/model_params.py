@@ -32,8 +32,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from pc_robust_ros.core.checks import check_shape
 from pc_robust_ros.core.densities import parse_density
-from pc_robust_ros.core.model import RandomParameter, UncertainModel, check_shape, parse_matrix
+from pc_robust_ros.core.errors import PcRobustError
+from pc_robust_ros.core.model import RandomParameter, UncertainModel, parse_matrix
 
 from .ros_yaml import ConfigError, parse_ros_scalar, read_parameters
 from .share import default_params_file
@@ -133,7 +135,7 @@ def model_from_parameters(params: Mapping[str, Any]) -> UncertainModel:
     for nm, txt in zip(names, dens_txt, strict=True):
         try:
             parameters.append(RandomParameter(nm, parse_density(txt)))
-        except ValueError as exc:
+        except PcRobustError as exc:
             raise ConfigError(f'model.uncertainty.densities[{nm}]: {exc}') from None
     n, m = len(states), len(inputs)
     mats = {}
@@ -143,7 +145,7 @@ def model_from_parameters(params: Mapping[str, Any]) -> UncertainModel:
             raise ConfigError(f'{key} must be a list of {rows * cols} entries, got {v!r}')
         try:
             mats[key] = parse_matrix(v, rows, cols, key, names)
-        except ValueError as exc:
+        except PcRobustError as exc:
             raise ConfigError(str(exc)) from None
     try:
         Q = check_shape(_numbers(mp, 'model.Q'), n, n, 'model.Q')
@@ -162,7 +164,7 @@ def model_from_parameters(params: Mapping[str, Any]) -> UncertainModel:
         )
     except ConfigError:
         raise
-    except ValueError as exc:
+    except PcRobustError as exc:
         raise ConfigError(str(exc)) from None
 
 

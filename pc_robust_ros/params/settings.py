@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from pc_robust_ros.core.design import check_request
-from pc_robust_ros.core.errors import PcRobustError
+from pc_robust_ros.core.errors import PcRobustError, typed_value_errors
 from pc_robust_ros.core.model import UncertainModel
 from pc_robust_ros.core.names import Formulation, Method, Objective, Truncation
 from pc_robust_ros.core.sampling import check_sampling
@@ -62,7 +62,7 @@ class Setting:
     validate: Callable[[Any], Any] | None = field(default=None, compare=False, repr=False)
 
     def check(self, value: Any) -> Any:
-        """Return ``value`` converted to this setting's type, or raise ValueError.
+        """Return ``value`` converted to this setting's type, or raise ConfigError naming it.
 
         A setting whose default is None is optional: None or ``''`` leave it unset. A
         string for a number or a bool is read as a plain ROS YAML scalar would be
@@ -76,44 +76,45 @@ class Setting:
             value = parse_ros_scalar(value)
         if t == 'bool':
             if not isinstance(value, bool):
-                raise ValueError(f'{name} must be true or false, got {value!r}')
+                raise ConfigError(f'{name} must be true or false, got {value!r}')
             return value
         if t == 'integer':
             if isinstance(value, bool) or not isinstance(value, int):
                 if isinstance(value, float) and value.is_integer():
                     value = int(value)
                 else:
-                    raise ValueError(f'{name} must be an integer, got {value!r}')
+                    raise ConfigError(f'{name} must be an integer, got {value!r}')
         elif t == 'double':
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f'{name} must be a number, got {value!r}')
+                raise ConfigError(f'{name} must be a number, got {value!r}')
             value = float(value)
             if not math.isfinite(value):
-                raise ValueError(f'{name} must be finite, got {value!r}')
+                raise ConfigError(f'{name} must be finite, got {value!r}')
         elif t == 'string':
             if not isinstance(value, str):
-                raise ValueError(f'{name} must be a string, got {value!r}')
+                raise ConfigError(f'{name} must be a string, got {value!r}')
         elif t == 'string_array':
             if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
-                raise ValueError(f'{name} must be a list of strings, got {value!r}')
+                raise ConfigError(f'{name} must be a list of strings, got {value!r}')
             value = list(value)
         elif t == 'double_array':
             if not isinstance(value, (list, tuple)) or not all(
                     isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
-                raise ValueError(f'{name} must be a list of numbers, got {value!r}')
+                raise ConfigError(f'{name} must be a list of numbers, got {value!r}')
             value = [float(v) for v in value]
             if not all(math.isfinite(v) for v in value):
-                raise ValueError(f'{name} must hold finite numbers')
+                raise ConfigError(f'{name} must hold finite numbers')
         if self.choices and value not in self.choices:
             allowed = ', '.join(str(c) for c in self.choices)
-            raise ValueError(f'{name} must be one of {allowed}, got {value!r}')
+            raise ConfigError(f'{name} must be one of {allowed}, got {value!r}')
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             if self.low is not None and value < self.low:
-                raise ValueError(f'{name} must be >= {self.low:g}, got {value!r}')
+                raise ConfigError(f'{name} must be >= {self.low:g}, got {value!r}')
             if self.high is not None and value > self.high:
-                raise ValueError(f'{name} must be <= {self.high:g}, got {value!r}')
+                raise ConfigError(f'{name} must be <= {self.high:g}, got {value!r}')
         if self.validate is not None:
-            value = self.validate(value)
+            with typed_value_errors(ConfigError):  # check_solver: see typed_value_errors
+                value = self.validate(value)
         return value
 
 
@@ -188,12 +189,12 @@ SYNTHESIS_SETTINGS: tuple[Setting, ...] = (
 
 
 def check_setting(table: Sequence[Setting], name: str, value: Any) -> Any:
-    """Validate one value against a table; raise ValueError naming the field."""
+    """Validate one value against a table; raise ConfigError naming the field."""
     for s in table:
         if s.name == name:
             return s.check(value)
     known = ', '.join(s.name for s in table)
-    raise ValueError(f'unknown parameter {name!r}; known: {known}')
+    raise ConfigError(f'unknown parameter {name!r}; known: {known}')
 
 
 def resolve_settings(table: Sequence[Setting], params: Mapping[str, Any],
@@ -272,7 +273,7 @@ def check_synthesis_settings(settings: Mapping[str, Any], model: UncertainModel)
     """
     try:
         check_request(model, settings['method'], **design_arguments(settings))
-    except (PcRobustError, ValueError) as exc:
+    except PcRobustError as exc:
         raise ConfigError(str(exc)) from None
 
 
@@ -292,5 +293,5 @@ def check_sim_settings(settings: Mapping[str, Any], model: UncertainModel) -> No
                           f'{steps:.3g} steps per run, more than the limit of {MAX_STEPS:,}')
     try:
         check_sampling(model, settings['dt'], settings['controller_sample_time'])
-    except ValueError as exc:
+    except PcRobustError as exc:
         raise ConfigError(str(exc)) from None

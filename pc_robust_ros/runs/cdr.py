@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import MessageError
 from .schema import FLOAT64, FLOAT64_MULTIARRAY, GAIN_LABELS, STRING
 
 __all__ = ['MultiArray', 'encode_float64_multiarray', 'encode_matrix', 'encode_float64',
@@ -40,17 +41,17 @@ def _pad(out: bytearray, n: int) -> None:
 
 def _put_u32(out: bytearray, value: int, name: str) -> None:
     if not 0 <= value <= _MAX_U32:
-        raise ValueError(f'{name} must fit in uint32, got {value}')
+        raise MessageError(f'{name} must fit in uint32, got {value}')
     _pad(out, 4)
     out += _U32.pack(value)
 
 
 def _put_string(out: bytearray, text: str, name: str) -> None:
     if not isinstance(text, str):
-        raise ValueError(f'{name} must be a str, got {type(text).__name__}')
+        raise MessageError(f'{name} must be a str, got {type(text).__name__}')
     raw = text.encode('utf-8')
     if b'\x00' in raw:
-        raise ValueError(f'{name} must not contain NUL characters')
+        raise MessageError(f'{name} must not contain NUL characters')
     _put_u32(out, len(raw) + 1, name)
     out += raw
     out += b'\x00'
@@ -71,7 +72,7 @@ def encode_float64_multiarray(data: Any, dims: Sequence[tuple[str, int, int]],
 
     Raises
     ------
-    ValueError
+    MessageError
         If a label is not a str or a size, stride or offset does not fit in uint32.
     """
     arr = np.ascontiguousarray(data, dtype='<f8')
@@ -98,14 +99,14 @@ def encode_matrix(M: Any, labels: Sequence[str] = GAIN_LABELS) -> bytes:
 
     Raises
     ------
-    ValueError
+    MessageError
         If ``M`` is not 2-d or ``labels`` does not hold two labels.
     """
     arr = np.asarray(M, dtype=float)
     if arr.ndim != 2:
-        raise ValueError(f'M must be a 2-d matrix, got shape {arr.shape}')
+        raise MessageError(f'M must be a 2-d matrix, got shape {arr.shape}')
     if len(labels) != 2:
-        raise ValueError(f'labels must be two labels (rows, cols), got {tuple(labels)}')
+        raise MessageError(f'labels must be two labels (rows, cols), got {tuple(labels)}')
     rows, cols = arr.shape
     return encode_float64_multiarray(arr, ((labels[0], rows, rows * cols),
                                            (labels[1], cols, cols)))
@@ -121,7 +122,7 @@ def encode_string(text: str) -> bytes:
 
     Raises
     ------
-    ValueError
+    MessageError
         If ``text`` is not a str or contains a NUL character.
     """
     out = bytearray(_CDR_LE)
@@ -138,11 +139,11 @@ class _CdrIn:
         self.buf = buf
         self.end = len(buf)
         if self.end < 4:
-            raise ValueError(f'message is {self.end} bytes, shorter than a CDR header')
+            raise MessageError(f'message is {self.end} bytes, shorter than a CDR header')
         head = bytes(buf[:2])
         if head != b'\x00\x01':
-            raise ValueError(f'message is not plain little-endian CDR (encapsulation '
-                             f'{head.hex()}, expected 0001)')
+            raise MessageError(f'message is not plain little-endian CDR (encapsulation '
+                               f'{head.hex()}, expected 0001)')
         self.pos = 4
 
     def take(self, n: int, align: int, what: str) -> int:
@@ -151,7 +152,7 @@ class _CdrIn:
         if r:
             p += align - r
         if p + n > self.end:
-            raise ValueError(f'message ends inside {what}')
+            raise MessageError(f'message ends inside {what}')
         self.pos = p + n
         return p
 
@@ -171,11 +172,11 @@ class _CdrIn:
         p = self.take(n, 1, what)
         raw = bytes(self.buf[p:p + n])
         if raw[-1] != 0:
-            raise ValueError(f'{what} is not NUL-terminated')
+            raise MessageError(f'{what} is not NUL-terminated')
         try:
             return raw[:-1].decode('utf-8')
         except UnicodeDecodeError as exc:
-            raise ValueError(f'{what} is not UTF-8: {exc}') from None
+            raise MessageError(f'{what} is not UTF-8: {exc}') from None
 
 
 @dataclass(frozen=True)
@@ -198,13 +199,13 @@ class MultiArray:
 
         Raises
         ------
-        ValueError
+        MessageError
             If the array is not 2-d or its labels differ from ``labels``.
         """
         if self.array.ndim != 2:
-            raise ValueError(f'layout must have 2 dimensions, got {self.array.ndim}')
+            raise MessageError(f'layout must have 2 dimensions, got {self.array.ndim}')
         if labels is not None and tuple(labels) != self.labels:
-            raise ValueError(f'layout labels must be {tuple(labels)}, got {self.labels}')
+            raise MessageError(f'layout labels must be {tuple(labels)}, got {self.labels}')
         return self.array
 
 
@@ -212,7 +213,7 @@ def layout(buf: bytes | memoryview) -> tuple[tuple[str, ...], tuple[int, ...], i
     """Return a Float64MultiArray's labels, shape, first value's byte offset and count.
 
     The layout must be the row-major one this package writes (``data_offset`` may be
-    > 0), else ValueError names the field that is wrong.
+    > 0), else MessageError names the field that is wrong.
     """
     cdr = _CdrIn(buf)
     ndim = cdr.u32('layout.dim')
@@ -225,17 +226,17 @@ def layout(buf: bytes | memoryview) -> tuple[tuple[str, ...], tuple[int, ...], i
     count = cdr.u32('data')
     start = cdr.take(0, 8, 'data') if count else cdr.pos
     if start + 8 * count > cdr.end:
-        raise ValueError(f'message ends inside data ({count} values announced)')
+        raise MessageError(f'message ends inside data ({count} values announced)')
     expected = [math.prod(sizes[i:]) for i in range(ndim)]
     if strides != expected:
-        raise ValueError(f'layout strides must be {tuple(expected)} for a row-major '
-                         f'{"x".join(map(str, sizes))} array, got {tuple(strides)}')
+        raise MessageError(f'layout strides must be {tuple(expected)} for a row-major '
+                           f'{"x".join(map(str, sizes))} array, got {tuple(strides)}')
     if ndim:
         if count != offset + expected[0]:
-            raise ValueError(f'data has {count} values, the layout says {offset} + '
-                             f'{"x".join(map(str, sizes))}')
+            raise MessageError(f'data has {count} values, the layout says {offset} + '
+                               f'{"x".join(map(str, sizes))}')
     elif offset > count:
-        raise ValueError(f'layout.data_offset {offset} is past the {count} values')
+        raise MessageError(f'layout.data_offset {offset} is past the {count} values')
     n = expected[0] if ndim else count - offset
     return tuple(labels), tuple(sizes) if ndim else (n,), start + 8 * offset, n
 
@@ -248,7 +249,7 @@ def decode_float64_multiarray(buf: bytes | memoryview) -> MultiArray:
 
     Raises
     ------
-    ValueError
+    MessageError
         If the bytes are not such a message, naming the field that is wrong.
     """
     labels, shape, start, n = layout(buf)

@@ -1,4 +1,4 @@
-"""The error of the run-log layer."""
+"""The errors of the run-log layer: a log that cannot be read or written, a bad message."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import os
 
 from pc_robust_ros.core.errors import PcRobustError
 
-__all__ = ['RunLogError']
+__all__ = ['RunLogError', 'MessageError']
 
 
 class RunLogError(PcRobustError, RuntimeError):
@@ -24,3 +24,11 @@ class RunLogError(PcRobustError, RuntimeError):
         self.path = str(path)
         self.reason = reason
         super().__init__(f'{self.path}: {reason}')
+
+
+class MessageError(PcRobustError, ValueError):
+    """A message that cannot be encoded or decoded: CDR bytes, a matrix's layout or data.
+
+    The message names the field (``layout labels must be ('rows', 'cols'), got ...``);
+    a reader that meets one in a log raises RunLogError with the topic and log time.
+    """

@@ -6,6 +6,7 @@ import json
 from collections.abc import Mapping
 from typing import Any
 
+from pc_robust_ros.core.errors import ArgumentError
 from pc_robust_ros.core.model import UncertainModel
 
 __all__ = ['model_metadata', 'versions_metadata', 'check_metadata', 'as_str']
@@ -41,15 +42,15 @@ def versions_metadata() -> dict[str, str]:
 
 
 def check_metadata(name: Any, data: Any) -> dict[str, str]:
-    """Return a metadata record as str -> str, or raise ValueError naming the bad key."""
+    """Return a metadata record as str -> str, or raise ArgumentError naming the bad key."""
     if not isinstance(name, str) or not name:
-        raise ValueError(f'metadata name must be a non-empty str, got {name!r}')
+        raise ArgumentError(f'metadata name must be a non-empty str, got {name!r}')
     if not isinstance(data, Mapping):
-        raise ValueError(f'metadata[{name!r}] must be a mapping of str to str, '
-                         f'got {type(data).__name__}')
+        raise ArgumentError(f'metadata[{name!r}] must be a mapping of str to str, '
+                            f'got {type(data).__name__}')
     out = {}
     for k, v in data.items():
         if not isinstance(k, str):
-            raise ValueError(f'metadata[{name!r}] keys must be str, got {k!r}')
+            raise ArgumentError(f'metadata[{name!r}] keys must be str, got {k!r}')
         out[k] = as_str(v)
     return out

@@ -28,8 +28,10 @@ from mcap.exceptions import EndOfFile
 from mcap.records import Channel, Schema
 from numpy.typing import NDArray
 
+from pc_robust_ros.core.errors import ArgumentError
+
 from .cdr import DECODERS, layout
-from .errors import RunLogError
+from .errors import MessageError, RunLogError
 from .salvage import (
     BROKEN,
     MAGIC_SIZE,
@@ -353,8 +355,8 @@ class RunReader:
         wanted = set(topics)
         unknown = wanted - set(self.topics)
         if unknown:
-            raise ValueError(f'no such topics in {self.path.name}: {sorted(unknown)} '
-                             f'(it has {sorted(self.topics)})')
+            raise ArgumentError(f'no such topics in {self.path.name}: {sorted(unknown)} '
+                                f'(it has {sorted(self.topics)})')
         ids = {cid for cid, ch in self._channels.items() if ch.topic in wanted}
         return [m for m in self._messages if m.channel_id in ids]
 
@@ -371,7 +373,7 @@ class RunReader:
 
         Raises
         ------
-        ValueError
+        ArgumentError
             If a topic is not in the run.
         RunLogError
             If a payload does not decode (naming the topic and log time).
@@ -384,7 +386,7 @@ class RunReader:
             else:
                 try:
                     payload = decoder(m.data)
-                except ValueError as exc:
+                except MessageError as exc:
                     raise RunLogError(self.path, f'topic {topic} at log time {m.log_time} ns: '
                                                  f'{exc}') from None
             yield RunMessage(topic, m.log_time, m.publish_time, m.sequence, type_name, payload)
@@ -404,7 +406,7 @@ class RunReader:
 
         Raises
         ------
-        ValueError
+        ArgumentError
             If the topic is not in the run.
         RunLogError
             If a message does not decode, or its layout differs from the first one's
@@ -419,8 +421,8 @@ class RunReader:
             values, lab = self._stack(topic, selected, labels)
             return TopicSeries(topic, type_name, log_t, pub_t, values, lab)
         if labels is not None:
-            raise ValueError(f'labels apply to {FLOAT64_MULTIARRAY} topics; {topic} is '
-                             f'{type_name}')
+            raise ArgumentError(f'labels apply to {FLOAT64_MULTIARRAY} topics; {topic} is '
+                                f'{type_name}')
         items = [m.payload for m in self.messages([topic])]
         if type_name == FLOAT64:
             return TopicSeries(topic, type_name, log_t, pub_t, np.array(items, dtype=float))
@@ -434,7 +436,7 @@ class RunReader:
         first = selected[0]
         try:
             lab, shape, start, n = layout(first.data)
-        except ValueError as exc:
+        except MessageError as exc:
             raise RunLogError(self.path, f'topic {topic} at log time {first.log_time} ns: {exc}'
                               ) from None
         if want is not None and lab != want:
@@ -447,7 +449,7 @@ class RunReader:
             if len(m.data) != size or m.data[:start] != head:
                 try:
                     other = layout(m.data)[:2]
-                except ValueError as exc:
+                except MessageError as exc:
                     raise RunLogError(self.path, f'topic {topic} at log time {m.log_time} ns: '
                                                  f'{exc}') from None
                 raise RunLogError(self.path, f'topic {topic} at log time {m.log_time} ns: '

@@ -22,6 +22,8 @@ from typing import Any
 
 import yaml
 
+from pc_robust_ros.core.errors import ArgumentError
+
 __all__ = [
     'FLOAT64', 'FLOAT64_MULTIARRAY', 'STRING', 'GAIN_LABELS', 'INPUT_LABELS', 'SAMPLE_LABELS',
     'STATE_LABELS', 'MESSAGE_TYPES', 'METADATA_FILE', 'QOS_PRESETS',
@@ -202,13 +204,13 @@ class QosProfile:
 
     def __post_init__(self) -> None:
         if self.reliability not in ('reliable', 'best_effort'):
-            raise ValueError(f"qos reliability must be 'reliable' or 'best_effort', "
-                             f'got {self.reliability!r}')
+            raise ArgumentError(f"qos reliability must be 'reliable' or 'best_effort', "
+                                f'got {self.reliability!r}')
         if self.durability not in ('volatile', 'transient_local'):
-            raise ValueError(f"qos durability must be 'volatile' or 'transient_local', "
-                             f'got {self.durability!r}')
+            raise ArgumentError(f"qos durability must be 'volatile' or 'transient_local', "
+                                f'got {self.durability!r}')
         if isinstance(self.depth, bool) or not isinstance(self.depth, int) or self.depth < 1:
-            raise ValueError(f'qos depth must be an integer >= 1, got {self.depth!r}')
+            raise ArgumentError(f'qos depth must be an integer >= 1, got {self.depth!r}')
 
     def to_rosbag2(self) -> dict[str, Any]:
         """Return the profile as one entry of rosbag2's ``offered_qos_profiles`` (v9)."""

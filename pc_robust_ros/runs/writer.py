@@ -23,6 +23,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from pc_robust_ros.core.errors import ArgumentError
+
 from .bag import BagTopic, bag_metadata, fsync_directory, write_metadata_yaml
 from .cdr import encode_float64, encode_matrix, encode_string
 from .errors import RunLogError
@@ -134,7 +136,7 @@ class RunWriter:
     RunLogError
         If the directory or file cannot be created or written (the path and the
         operating system's reason are in the message). Every later call raises it too.
-    ValueError
+    ArgumentError
         If an argument is malformed, naming it.
 
     Notes
@@ -151,30 +153,30 @@ class RunWriter:
         from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
         if not isinstance(design, str) or not _NAME_RE.match(design):
-            raise ValueError(f'design must be a name of letters, digits and _ . - '
-                             f'(starting with a letter or digit), got {design!r}')
+            raise ArgumentError(f'design must be a name of letters, digits and _ . - '
+                                f'(starting with a letter or digit), got {design!r}')
         if stamp is None:
             stamp = time.strftime('%Y_%m_%d-%H_%M_%S')
         if not isinstance(stamp, str) or not _NAME_RE.match(stamp):
-            raise ValueError(f'stamp must be letters, digits and _ . -, got {stamp!r}')
+            raise ArgumentError(f'stamp must be letters, digits and _ . -, got {stamp!r}')
         if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
-            raise ValueError(f'chunk_size must be an integer >= 1 (bytes), got {chunk_size!r}')
+            raise ArgumentError(f'chunk_size must be an integer >= 1 (bytes), got {chunk_size!r}')
         kinds = {'none': CompressionType.NONE, 'lz4': CompressionType.LZ4,
                  'zstd': CompressionType.ZSTD}
         if compression not in kinds:
-            raise ValueError(f"compression must be 'none', 'lz4' or 'zstd', got {compression!r}")
+            raise ArgumentError(f"compression must be 'none', 'lz4' or 'zstd', got {compression!r}")
         module = {'lz4': 'lz4', 'zstd': 'zstandard'}.get(compression)
         if module is not None and importlib.util.find_spec(module) is None:
-            raise ValueError(f'compression {compression!r} needs the {module} package, '
-                             f'which is not installed')
+            raise ArgumentError(f'compression {compression!r} needs the {module} package, '
+                                f'which is not installed')
         if flush_period_s is not None:
             try:
                 period = float(flush_period_s)
             except (TypeError, ValueError):
-                raise ValueError(f'flush_period_s must be a number of seconds or None, '
-                                 f'got {flush_period_s!r}') from None
+                raise ArgumentError(f'flush_period_s must be a number of seconds or None, '
+                                    f'got {flush_period_s!r}') from None
             if not (math.isfinite(period) and period > 0):
-                raise ValueError(f'flush_period_s must be > 0 or None, got {flush_period_s!r}')
+                raise ArgumentError(f'flush_period_s must be > 0 or None, got {flush_period_s!r}')
             flush_period_s = period
         records = {n: check_metadata(n, d) for n, d in (metadata or {}).items()}
         self._custom = {'design': design, **check_metadata('custom_data', custom_data or {})}
@@ -303,39 +305,39 @@ class RunWriter:
 
         Raises
         ------
-        ValueError
+        ArgumentError
             If the name, type, QoS or labels are malformed, or the topic exists with a
             different type or QoS.
         RunLogError
             If writing fails.
         """
         if not isinstance(name, str) or not _TOPIC_RE.match(name):
-            raise ValueError(f'topic name must be a global ROS name like /sim/states, '
-                             f'got {name!r}')
+            raise ArgumentError(f'topic name must be a global ROS name like /sim/states, '
+                                f'got {name!r}')
         if type not in MESSAGE_TYPES:
-            raise ValueError(f'topic {name}: type must be one of {sorted(MESSAGE_TYPES)}, '
-                             f'got {type!r}')
+            raise ArgumentError(f'topic {name}: type must be one of {sorted(MESSAGE_TYPES)}, '
+                                f'got {type!r}')
         if isinstance(qos, str):
             if qos not in QOS_PRESETS:
-                raise ValueError(f'topic {name}: qos must be one of {sorted(QOS_PRESETS)} '
-                                 f'or a QosProfile, got {qos!r}')
+                raise ArgumentError(f'topic {name}: qos must be one of {sorted(QOS_PRESETS)} '
+                                    f'or a QosProfile, got {qos!r}')
             qos = QOS_PRESETS[qos]
         elif not isinstance(qos, QosProfile):
-            raise ValueError(f'topic {name}: qos must be a preset name or a QosProfile, '
-                             f'got {qos!r}')
+            raise ArgumentError(f'topic {name}: qos must be a preset name or a QosProfile, '
+                                f'got {qos!r}')
         lab: tuple[str, str] | None = None
         if type == FLOAT64_MULTIARRAY:
             lab = tuple(labels) if labels is not None else GAIN_LABELS  # type: ignore[assignment]
             if len(lab) != 2 or not all(isinstance(s, str) and s for s in lab):
-                raise ValueError(f'topic {name}: labels must be two non-empty str, got {labels!r}')
+                raise ArgumentError(f'topic {name}: labels must be two non-empty str, got {labels!r}')
         elif labels is not None:
-            raise ValueError(f'topic {name}: labels apply to {FLOAT64_MULTIARRAY} only')
+            raise ArgumentError(f'topic {name}: labels apply to {FLOAT64_MULTIARRAY} only')
         with self._lock:
             old = self._topics.get(name)
             if old is not None:
                 if (old.type.name, old.qos, old.labels) != (type, qos, lab):
-                    raise ValueError(f'topic {name} is already registered as {old.type.name} '
-                                     f'with {old.qos}')
+                    raise ArgumentError(f'topic {name} is already registered as {old.type.name} '
+                                        f'with {old.qos}')
                 return name
             mtype = MESSAGE_TYPES[type]
             schema_id = self._schemas.get(type)
@@ -367,7 +369,7 @@ class RunWriter:
 
         Raises
         ------
-        ValueError
+        ArgumentError
             If the topic is unknown or a time is not a uint64.
         RunLogError
             If writing fails, or failed before.
@@ -375,7 +377,7 @@ class RunWriter:
         with self._lock:
             t = self._topics.get(topic)
             if t is None:
-                raise ValueError(f'topic {topic!r} is not registered (add_topic first)')
+                raise ArgumentError(f'topic {topic!r} is not registered (add_topic first)')
             log_ns = time.time_ns() if log_time_ns is None else _check_time(log_time_ns,
                                                                             'log_time_ns')
             pub_ns = log_ns if publish_time_ns is None else _check_time(publish_time_ns,
@@ -393,9 +395,9 @@ class RunWriter:
     def _typed(self, topic: str, type: str) -> _Topic:
         t = self._topics.get(topic)
         if t is None:
-            raise ValueError(f'topic {topic!r} is not registered (add_topic first)')
+            raise ArgumentError(f'topic {topic!r} is not registered (add_topic first)')
         if t.type.name != type:
-            raise ValueError(f'topic {topic} carries {t.type.name}, not {type}')
+            raise ArgumentError(f'topic {topic} carries {t.type.name}, not {type}')
         return t
 
     def write_matrix(self, topic: str, M: Any, **times: int | None) -> None:
@@ -421,7 +423,7 @@ class RunWriter:
 
         Raises
         ------
-        ValueError
+        ArgumentError
             If the name or a key is not a str.
         RunLogError
             If writing fails.
@@ -529,8 +531,8 @@ class RunWriter:
 
 def _check_time(value: Any, name: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f'{name} must be an integer number of nanoseconds, got {value!r}')
+        raise ArgumentError(f'{name} must be an integer number of nanoseconds, got {value!r}')
     v = int(value)
     if not 0 <= v <= _MAX_U64:
-        raise ValueError(f'{name} must be in [0, 2**64), got {v}')
+        raise ArgumentError(f'{name} must be in [0, 2**64), got {v}')
     return v

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from pc_robust_ros.core.errors import ArgumentError
 from pc_robust_ros.core.model import UncertainModel
 
 from .progress import Progress
@@ -67,12 +68,12 @@ def _run_dask(model: UncertainModel, specs: Sequence[SolveSpec], address: str
     try:
         from dask.distributed import Client, as_completed
     except ImportError:
-        raise ValueError(f'a Dask scheduler ({address}) needs dask[distributed] '
-                         'installed') from None
+        raise ArgumentError(f'a Dask scheduler ({address}) needs dask[distributed] '
+                            'installed') from None
     try:
         client = Client(address, timeout='10s')
     except (OSError, TimeoutError) as exc:
-        raise ValueError(f'cannot connect to the Dask scheduler at {address}: {exc}') from None
+        raise ArgumentError(f'cannot connect to the Dask scheduler at {address}: {exc}') from None
     futures = []
     try:
         m = client.scatter(model, broadcast=True)
@@ -152,12 +153,12 @@ def run_sweep(model: UncertainModel, specs: Sequence[SolveSpec], csv_path: str |
 
     Raises
     ------
-    ValueError
+    ArgumentError
         If ``workers`` < 1, or the log is not a solve log of this model.
     """
     workers = (os.cpu_count() or 1) if workers is None else int(workers)
     if workers < 1:
-        raise ValueError(f'workers must be >= 1, got {workers}')
+        raise ArgumentError(f'workers must be >= 1, got {workers}')
     t0 = time.perf_counter()
     interrupted = False
     with SolveLog(csv_path, model.hash) as log:

@@ -11,12 +11,18 @@ import os
 from pathlib import Path
 from typing import IO, Any
 
+from pc_robust_ros.core.errors import PcRobustError
+
 from .specs import _BOOL, _FLOAT, _INT, CSV_COLUMNS, SolveSpec, normalise, row_key
 
-__all__ = ['SolveLog', 'read_solves', 'CSV_NAME']
+__all__ = ['SolveLog', 'SolveLogError', 'read_solves', 'CSV_NAME']
 
 #: The file name of the solve log in a sweep's output directory.
 CSV_NAME = 'solves.csv'
+
+
+class SolveLogError(PcRobustError, ValueError):
+    """A solve log that is not this sweep's (another version or model, a bad row); names it."""
 
 
 def _encode(k: str, v: Any) -> str:
@@ -38,7 +44,7 @@ def _decode(k: str, s: str) -> Any:
         return float(s)
     if k in _BOOL:
         if s not in ('true', 'false'):
-            raise ValueError(f'column {k}: expected true or false, got {s!r}')
+            raise SolveLogError(f'column {k}: expected true or false, got {s!r}')
         return s == 'true'
     return s
 
@@ -60,7 +66,7 @@ def read_solves(path: str | Path) -> list[dict[str, Any]]:
 
     Raises
     ------
-    ValueError
+    SolveLogError
         If the file is not a solve log (other columns, or a malformed row).
     """
     path = Path(path)
@@ -75,16 +81,17 @@ def read_solves(path: str | Path) -> list[dict[str, Any]]:
     reader = csv.reader(lines)
     header = next(reader)
     if tuple(header) != CSV_COLUMNS:
-        raise ValueError(f'{path}: not a solve log of this version (columns {header[:4]}...); '
-                         'use another --out directory')
+        raise SolveLogError(f'{path}: not a solve log of this version (columns {header[:4]}...); '
+                            'use another --out directory')
     rows = []
     for n, fields in enumerate(reader, start=2):
         if len(fields) != len(CSV_COLUMNS):
-            raise ValueError(f'{path}:{n}: expected {len(CSV_COLUMNS)} fields, got {len(fields)}')
+            raise SolveLogError(f'{path}:{n}: expected {len(CSV_COLUMNS)} fields, got '
+                                f'{len(fields)}')
         try:
             rows.append({k: _decode(k, s) for k, s in zip(CSV_COLUMNS, fields, strict=True)})
-        except ValueError as exc:
-            raise ValueError(f'{path}:{n}: {exc}') from None
+        except ValueError as exc:  # int() and float() of a field, or a bool column's
+            raise SolveLogError(f'{path}:{n}: {exc}') from None
     return rows
 
 
@@ -105,7 +112,7 @@ class SolveLog:
 
     Raises
     ------
-    ValueError
+    SolveLogError
         If the file is not a solve log, or holds another model's solves.
     """
 
@@ -114,8 +121,8 @@ class SolveLog:
         self.rows = read_solves(self.path)
         other = {r['model_hash'] for r in self.rows} - {model_hash}
         if other:
-            raise ValueError(f'{self.path} holds solves of another model (hash '
-                             f'{sorted(other)[0]}, this one is {model_hash}); use another --out')
+            raise SolveLogError(f'{self.path} holds solves of another model (hash '
+                                f'{sorted(other)[0]}, this one is {model_hash}); use another --out')
         self._done = {row_key(r) for r in self.rows}
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh: IO[str] | None = open(self.path, 'a+', encoding='utf-8', newline='')
@@ -136,7 +143,7 @@ class SolveLog:
     def append(self, row: dict[str, Any]) -> None:
         """Append one row and flush it to disk."""
         if self._fh is None:
-            raise ValueError(f'{self.path}: the log is closed')
+            raise SolveLogError(f'{self.path}: the log is closed')
         row = normalise(row)
         self._write([[_encode(k, row[k]) for k in CSV_COLUMNS]])
         self.rows.append(row)

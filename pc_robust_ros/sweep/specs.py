@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from pc_robust_ros.core.errors import SynthesisError
+from pc_robust_ros.core.errors import ArgumentError, PcRobustError
 from pc_robust_ros.core.model import UncertainModel
 from pc_robust_ros.core.names import Method, Objective, Status
 from pc_robust_ros.core.synthesis import synthesize
@@ -137,18 +137,18 @@ def sweep_specs(orders: Iterable[int], samples: Iterable[int], repeats: int, *,
 
     Raises
     ------
-    ValueError
+    ArgumentError
         Naming the argument, on an order < 0, a size < 1 or repeats out of range.
     """
     orders = sorted(set(int(o) for o in orders))
     sizes = sorted(set(int(s) for s in samples))
     if any(o < 0 for o in orders):
-        raise ValueError(f'orders must be >= 0, got {min(orders)}')
+        raise ArgumentError(f'orders must be >= 0, got {min(orders)}')
     if any(s < 1 for s in sizes):
-        raise ValueError(f'samples must be >= 1, got {min(sizes)}')
+        raise ArgumentError(f'samples must be >= 1, got {min(sizes)}')
     if sizes and not 1 <= repeats <= MAX_REPEATS:
-        raise ValueError(f'repeats must be between 1 and {MAX_REPEATS} (seeds 1000 S + repeat '
-                         f'must not collide), got {repeats}')
+        raise ArgumentError(f'repeats must be between 1 and {MAX_REPEATS} (seeds 1000 S + repeat '
+                            f'must not collide), got {repeats}')
     specs = [SolveSpec(Method.WORST_CASE, reduce=reduce)] if worst_case else []
     specs += [SolveSpec(Method.PC, order=o, reduce=reduce) for o in orders]
     specs += [SolveSpec(Method.MC, samples=s, repeat=k, seed=mc_seed(s, k), reduce=reduce)
@@ -189,7 +189,7 @@ def solve_one(model: UncertainModel, spec: SolveSpec) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
         r = synthesize(model, spec.method, **kwargs)
-    except (SynthesisError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+    except (PcRobustError, ArithmeticError, np.linalg.LinAlgError) as exc:
         row.update(status=Status.ERROR, reason=f'{type(exc).__name__}: {exc}',
                    wall_time_s=time.perf_counter() - t0)
         return row
