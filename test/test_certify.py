@@ -15,6 +15,7 @@ import scipy.stats as st
 from models import f16_with
 
 from pc_robust_ros.core import Certification, certify, pc_lqr
+from pc_robust_ros.core.errors import ArgumentError, DesignError
 
 
 @pytest.fixture(scope='module')
@@ -107,9 +108,9 @@ def test_the_certification_round_trips_through_json(f16, pc5):
 
 
 def test_bad_input_is_refused_by_name(f16, pc5):
-    with pytest.raises(ValueError, match=r'^K must be 2x5, got 5x2'):
+    with pytest.raises(ArgumentError, match=r'^K must be 2x5, got 5x2'):
         certify(f16, pc5.T)
-    with pytest.raises(ValueError, match=r'^cost_bound must be a number > 0, got -1'):
+    with pytest.raises(DesignError, match=r'^cost_bound must be a number > 0, got -1'):
         certify(f16, pc5, cost_bound=-1)
-    with pytest.raises(ValueError, match=r'^x0 must be 5x1, got 3'):
+    with pytest.raises(ArgumentError, match=r'^x0 must be 5x1, got 3'):
         certify(f16, pc5, x0=[1, 2, 3])

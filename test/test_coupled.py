@@ -12,6 +12,7 @@ from dense_reference import coupled_matrices, theorem3_dense
 from models import coupled_model
 
 from pc_robust_ros.core import synthesize
+from pc_robust_ros.core.errors import DesignError
 from pc_robust_ros.core.names import Method, Objective, Status, Truncation
 from pc_robust_ros.core.problem import pose
 from pc_robust_ros.core.scaling import scalings
@@ -162,11 +163,11 @@ def test_every_installed_gateway_solver_agrees_with_the_default(f16, name):
 
 
 def test_a_gateway_solver_that_is_not_installed_is_named():
-    with pytest.raises(ValueError, match=r"solver 'cvxpy:NOSUCH': cvxpy has no SDP solver "
-                                         r"'NOSUCH' installed here; installed: "):
+    with pytest.raises(DesignError, match=r"solver 'cvxpy:NOSUCH': cvxpy has no SDP solver "
+                                          r"'NOSUCH' installed here; installed: "):
         synthesize(coupled_model(True, 3), 'pc', order=1, solver='cvxpy:NOSUCH')
-    with pytest.raises(ValueError, match=r'solver must be auto, clarabel, cvxopt or '
-                                         r"cvxpy:NAME, got 'gurobi'"):
+    with pytest.raises(DesignError, match=r'solver must be auto, clarabel, cvxopt or '
+                                          r"cvxpy:NAME, got 'gurobi'"):
         synthesize(coupled_model(True, 3), 'pc', order=1, solver='gurobi')
 
 

@@ -14,6 +14,7 @@ from models import f16_with, flat_model, two_parameter_f16
 
 from pc_robust_ros.core import SynthesisError, pc_lqr, worst_case_lqr
 from pc_robust_ros.core.design import design
+from pc_robust_ros.core.errors import DesignError
 from pc_robust_ros.core.lqr import coverage_dlqr, coverage_lqr
 
 
@@ -198,21 +199,21 @@ def test_without_duals_the_gradient_is_taken_by_solves(normal_f16, normal_999):
 
 @pytest.mark.parametrize('bad', [0, -0.1, 1.5, math.nan, 'high', True])
 def test_a_bad_coverage_is_refused_by_name(f16, bad):
-    with pytest.raises(ValueError, match=r'^coverage must be a probability in \(0, 1\], got'):
+    with pytest.raises(DesignError, match=r'^coverage must be a probability in \(0, 1\], got'):
         coverage_lqr(f16, bad)
 
 
 def test_bad_combinations_are_refused_by_name(f16, normal_f16):
-    with pytest.raises(ValueError, match=r'^confidence must be a probability in \(0, 1\)'):
+    with pytest.raises(DesignError, match=r'^confidence must be a probability in \(0, 1\)'):
         coverage_lqr(f16, 0.99, confidence=1.0)
     with pytest.raises(SynthesisError, match=r'^coverage 1 asks for the whole support, but d '
                                              r'has unbounded support'):
         coverage_lqr(normal_f16, 1.0)
-    with pytest.raises(ValueError, match=r'^coverage 0.99 designs for a probability in place '
-                                         r'of method mc'):
+    with pytest.raises(DesignError, match=r'^coverage 0.99 designs for a probability in place '
+                                          r'of method mc'):
         design(f16, 'mc', coverage=0.99)
-    with pytest.raises(ValueError, match=r'^coverage designs the optimal gain of Theorem 3'):
+    with pytest.raises(DesignError, match=r'^coverage designs the optimal gain of Theorem 3'):
         design(f16, coverage=0.99, theorem=2, decay_rate=0.1)
-    with pytest.raises(ValueError, match=r'^coverage must be 0 \(off\) or a probability'):
+    with pytest.raises(DesignError, match=r'^coverage must be 0 \(off\) or a probability'):
         design(f16, coverage=2.0)
     assert design(f16, coverage=0.0, order=3).order == 3

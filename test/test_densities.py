@@ -16,6 +16,7 @@ from pc_robust_ros.core.densities import (
     Uniform,
     parse_density,
 )
+from pc_robust_ros.core.errors import ModelError
 from pc_robust_ros.core.pc import gauss_rule, orthonormal_polynomials
 
 WIENER_ASKEY = [Uniform(-1, 1), Uniform(2, 5), Normal(0, 1), Normal(1.5, 0.3),
@@ -183,5 +184,5 @@ def test_parse_density(text, expected):
     ('truncated_normal(0, 1, 10, 11)', 'no probability mass'),
 ])
 def test_parse_density_errors(text, fragment):
-    with pytest.raises(ValueError, match=fragment.replace('(', r'\(')):
+    with pytest.raises(ModelError, match=fragment.replace('(', r'\(')):
         parse_density(text)

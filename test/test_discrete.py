@@ -24,6 +24,7 @@ from pc_robust_ros.core import (
     synthesize,
     worst_case_dlqr,
 )
+from pc_robust_ros.core.errors import DesignError
 from pc_robust_ros.core.galerkin import galerkin
 from pc_robust_ros.core.pc import generate_expansion
 from pc_robust_ros.core.verify import expected_cost
@@ -193,13 +194,13 @@ def test_sample_time_errors_name_the_field(f16):
     with pytest.raises(ModelError, match=r'^the model is discrete-time with sample time 0\.1 '
                                          r's; it cannot be designed at sample time 0\.2 s'):
         synthesize(discrete, 'pc', sample_time=0.2)
-    with pytest.raises(ValueError, match=r'^sample_time must be a number of seconds >= 0, '
-                                         r'got -1$'):
+    with pytest.raises(DesignError, match=r'^sample_time must be a number of seconds >= 0, '
+                                          r'got -1$'):
         synthesize(f16, 'pc', sample_time=-1)
-    with pytest.raises(ValueError, match=r'^sample_time must be a number of seconds > 0, '
-                                         r'got 0$'):
+    with pytest.raises(DesignError, match=r'^sample_time must be a number of seconds > 0, '
+                                          r'got 0$'):
         pc_dlqr(f16, 0)
-    with pytest.raises(ValueError, match=r"^formulation 'dense' is the continuous-time LMI"):
+    with pytest.raises(DesignError, match=r"^formulation 'dense' is the continuous-time LMI"):
         synthesize(f16, 'pc', sample_time=0.1, formulation='dense')
     with pytest.raises(ModelError, match=r'^model.sample_time must be a number of seconds '
                                          r'>= 0, got -0.5$'):
@@ -323,7 +324,7 @@ def test_the_lower_bound_design_of_the_anchor(f16):
     assert lb.ok and v['ems_stabilising'] and v['robustly_stable']
     assert lb.rho == pytest.approx(v['theorem1_rho']) and lb.rho < 1
     assert v['lower_bound_trace_p'] > 0 and lb.trace_y is None
-    with pytest.raises(ValueError, match=r'^method pc_lower_bound is a discrete-time design'):
+    with pytest.raises(DesignError, match=r'^method pc_lower_bound is a discrete-time design'):
         synthesize(f16, 'pc_lower_bound')
 
 

@@ -11,13 +11,14 @@ import shutil
 import pytest
 from truth import f16_pc, references
 
+from pc_robust_ros.cli.common import UsageError
 from pc_robust_ros.cli.figure import SUMMARY_NAME, add_arguments, parse_orders, parse_samples, run
 from pc_robust_ros.core import synthesize
 from pc_robust_ros.report.figure import FIGURE_NAME
 from pc_robust_ros.sweep.executors import run_sweep, select_rows
 from pc_robust_ros.sweep.headline import headline
 from pc_robust_ros.sweep.progress import Progress
-from pc_robust_ros.sweep.solve_log import CSV_NAME, SolveLog, read_solves
+from pc_robust_ros.sweep.solve_log import CSV_NAME, SolveLog, SolveLogError, read_solves
 from pc_robust_ros.sweep.specs import CSV_COLUMNS, mc_seed, sweep_specs
 
 #: Columns that differ between executors and runs of the same solve.
@@ -215,10 +216,10 @@ def test_dask_cluster_gives_identical_results(sweep_dir, sweep_rows, f16_yaml, t
 
 def test_log_of_another_model_is_refused(sweep_dir, tmp_path):
     shutil.copy(sweep_dir / CSV_NAME, tmp_path / CSV_NAME)
-    with pytest.raises(ValueError, match='another model'):
+    with pytest.raises(SolveLogError, match='another model'):
         SolveLog(tmp_path / CSV_NAME, 'ffffffffffffffff')
     (tmp_path / 'bad.csv').write_text('a,b\n1,2\n')
-    with pytest.raises(ValueError, match='not a solve log'):
+    with pytest.raises(SolveLogError, match='not a solve log'):
         read_solves(tmp_path / 'bad.csv')
 
 
@@ -243,7 +244,7 @@ def test_header_cut_short_is_rewritten(tmp_path):
     (['--scheduler', 'localhost'], '--scheduler'),
 ])
 def test_bad_values_name_the_option(argv, option, tmp_path):
-    with pytest.raises(ValueError) as err:
+    with pytest.raises(UsageError) as err:
         run(_parser().parse_args([*argv, '--out', str(tmp_path)]))
     msg = str(err.value)
     assert msg.startswith(option) and '\n' not in msg

@@ -15,6 +15,7 @@ from pc_robust_ros.core import (
     synthesize,
     worst_case_lqr,
 )
+from pc_robust_ros.core.errors import ArgumentError
 
 F16 = references()['f16']['matrices']
 
@@ -72,7 +73,7 @@ def test_ems_decay_rate_certifies_the_pc_gain(f16_arrays):
     r = pc_lqr(f16_arrays, order=5)
     a = ems_decay_rate(f16_arrays, r.K, order=5)
     assert a.ok and a.alpha >= r.alpha * (1 - 1e-6)
-    with pytest.raises(ValueError, match='K must be 2x5, got 5x2'):
+    with pytest.raises(ArgumentError, match='K must be 2x5, got 5x2'):
         ems_decay_rate(f16_arrays, r.K.T)
 
 

@@ -6,6 +6,7 @@ from models import flat_model, two_parameter_f16
 from truth import references
 
 from pc_robust_ros.core import synthesize
+from pc_robust_ros.core.errors import DesignError
 from pc_robust_ros.core.problem import sample_parameters
 from pc_robust_ros.core.region import hull_vertices
 from pc_robust_ros.core.scenario import scenario_epsilon
@@ -80,7 +81,7 @@ def test_scenario_epsilon():
     for S, eps in references()['scenario_epsilon']['samples'].items():
         assert scenario_epsilon(25, S, 1e-6) == pytest.approx(eps, abs=1e-5)
     assert scenario_epsilon(25, 20, 1e-6) == 1.0
-    with pytest.raises(ValueError, match='scenario_beta'):
+    with pytest.raises(DesignError, match='scenario_beta'):
         scenario_epsilon(25, 100, 0.0)
 
 

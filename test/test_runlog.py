@@ -23,9 +23,11 @@ from mcap.stream_reader import ReadDataStream, breakup_chunk
 from mcap_ros2._dynamic import serialize_dynamic
 from mcap_ros2.decoder import DecoderFactory
 
+from pc_robust_ros.core.errors import ArgumentError
 from pc_robust_ros.core.result import to_jsonable
 from pc_robust_ros.runs import RunLogError, RunReader, RunWriter, cdr
 from pc_robust_ros.runs import writer as writer_module
+from pc_robust_ros.runs.errors import MessageError
 from pc_robust_ros.runs.metadata import model_metadata, versions_metadata
 from pc_robust_ros.runs.reader import RunCorruptError
 from pc_robust_ros.runs.schema import (
@@ -84,17 +86,17 @@ def test_scalar_and_string_bytes_match_mcap_ros2():
 def test_layout_is_checked():
     good = cdr.encode_float64_multiarray(np.arange(6.0), [('rows', 2, 6), ('cols', 3, 3)])
     assert cdr.decode_float64_multiarray(good).array.shape == (2, 3)
-    with pytest.raises(ValueError, match='strides must be'):
+    with pytest.raises(MessageError, match='strides must be'):
         cdr.decode_float64_multiarray(
             cdr.encode_float64_multiarray(np.arange(6.0), [('rows', 2, 3), ('cols', 3, 1)]))
-    with pytest.raises(ValueError, match='data has 5 values'):
+    with pytest.raises(MessageError, match='data has 5 values'):
         cdr.decode_float64_multiarray(
             cdr.encode_float64_multiarray(np.arange(5.0), [('rows', 2, 6), ('cols', 3, 3)]))
-    with pytest.raises(ValueError, match='ends inside'):
+    with pytest.raises(MessageError, match='ends inside'):
         cdr.decode_float64_multiarray(good[:-3])
-    with pytest.raises(ValueError, match='little-endian'):
+    with pytest.raises(MessageError, match='little-endian'):
         cdr.decode_float64_multiarray(b'\x00\x00\x00\x00' + good[4:])
-    with pytest.raises(ValueError, match='labels must be'):
+    with pytest.raises(MessageError, match='labels must be'):
         cdr.decode_float64_multiarray(good).matrix(STATE_LABELS)
     # An offset skips leading values, as MultiArrayLayout documents.
     offset = cdr.encode_float64_multiarray(np.arange(7.0), [('a', 2, 6), ('b', 3, 3)], 1)
@@ -163,7 +165,7 @@ def test_round_trip(tmp_path):
     assert np.array_equal(run.series('/sim/gain').values[0], K)
     with pytest.raises(RunLogError, match='labels must be'):
         RunReader(w.path).series('/sim/states', labels=GAIN_LABELS)
-    with pytest.raises(ValueError, match='no such topics'):
+    with pytest.raises(ArgumentError, match='no such topics'):
         list(RunReader(w.path).messages('/nope'))
 
 
@@ -481,26 +483,26 @@ def test_a_write_failure_keeps_raising_and_leaves_the_flushed_data(tmp_path, mon
 
 
 def test_writer_arguments_are_validated(tmp_path):
-    with pytest.raises(ValueError, match='design'):
+    with pytest.raises(ArgumentError, match='design'):
         RunWriter(tmp_path, 'p c')
-    with pytest.raises(ValueError, match='compression'):
+    with pytest.raises(ArgumentError, match='compression'):
         RunWriter(tmp_path, 'pc', compression='gzip')
     with RunWriter(tmp_path, 'pc', stamp='v', compression='lz4') as w:
-        with pytest.raises(ValueError, match='global ROS name'):
+        with pytest.raises(ArgumentError, match='global ROS name'):
             w.add_topic('states', FLOAT64_MULTIARRAY)
-        with pytest.raises(ValueError, match='type must be one of'):
+        with pytest.raises(ArgumentError, match='type must be one of'):
             w.add_topic('/s', 'std_msgs/msg/Int32')
-        with pytest.raises(ValueError, match='qos must be one of'):
+        with pytest.raises(ArgumentError, match='qos must be one of'):
             w.add_topic('/s', FLOAT64, qos='latchy')
         w.add_topic('/s', FLOAT64)
         w.add_topic('/s', FLOAT64)  # the same registration again is fine
-        with pytest.raises(ValueError, match='already registered'):
+        with pytest.raises(ArgumentError, match='already registered'):
             w.add_topic('/s', FLOAT64, qos='latched')
-        with pytest.raises(ValueError, match='not registered'):
+        with pytest.raises(ArgumentError, match='not registered'):
             w.write('/t', b'')
-        with pytest.raises(ValueError, match='carries std_msgs/msg/Float64'):
+        with pytest.raises(ArgumentError, match='carries std_msgs/msg/Float64'):
             w.write_string('/s', 'x')
-        with pytest.raises(ValueError, match='log_time_ns'):
+        with pytest.raises(ArgumentError, match='log_time_ns'):
             w.write_float64('/s', 1.0, log_time_ns=-1)
         w.write_float64('/s', 2.5, log_time_ns=5)
     r = RunReader(w.path)  # lz4 chunks read back

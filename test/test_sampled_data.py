@@ -13,6 +13,7 @@ from models import flat_model
 from scipy.integrate import solve_ivp
 
 from pc_robust_ros.core.discretize import closed_loop, discretize_zoh, sampled_loop_exponents
+from pc_robust_ros.core.errors import ArgumentError
 from pc_robust_ros.core.sampling import hold_steps
 from pc_robust_ros.core.simulate import BatchSimulator, simulate
 
@@ -108,16 +109,16 @@ def test_a_multivariable_plant_matches_an_ode_solver_with_the_input_held(f16):
 
 
 def test_a_sample_time_that_is_not_a_multiple_of_dt_is_an_error_naming_both(f16):
-    with pytest.raises(ValueError) as exc:
+    with pytest.raises(ArgumentError) as exc:
         hold_steps(0.25, 0.1)
     assert str(exc.value) == 'controller sample time 0.25 s is not a multiple of dt 0.1 s'
     msg = 'controller sample time 0.005 s is not a multiple of dt 0.01 s'
-    with pytest.raises(ValueError, match=re.escape(msg)):
+    with pytest.raises(ArgumentError, match=re.escape(msg)):
         BatchSimulator(f16, np.zeros((2, 5)), [[0.0]], np.ones(5), 0.01, sample_time=0.005)
-    with pytest.raises(ValueError, match=re.escape(msg)):
+    with pytest.raises(ArgumentError, match=re.escape(msg)):
         simulate(f16, np.zeros((2, 5)), [[0.0]], np.ones(5), 0.01, 10, sample_time=0.005)
     for bad in (-0.1, float('nan'), 'slow'):
-        with pytest.raises(ValueError, match='controller sample time must be'):
+        with pytest.raises(ArgumentError, match='controller sample time must be'):
             hold_steps(bad, 0.01)
     # Decimal rounding is not an error: 0.3 / 0.1 = 2.9999999999999996.
     assert hold_steps(0.3, 0.1) == 3 and hold_steps(0.4, 0.01) == 40
@@ -172,11 +173,11 @@ def test_a_discrete_time_model_is_stepped_at_its_own_period():
         np.testing.assert_allclose(res.u[:, 0, 0], -0.5 * res.x[:, 0, 0], rtol=1e-14)
         assert res.sample_time == 0.5
         assert res.max_real_eig[0] == pytest.approx(math.log(0.4) / 0.5, rel=1e-14)
-    with pytest.raises(ValueError) as exc:
+    with pytest.raises(ArgumentError) as exc:
         simulate(model, [[-0.5]], [[0.0]], [2.0], 0.1, 10)
     assert str(exc.value) == ('the model is discrete-time with sample time 0.5 s: dt must be '
                               '0.5 s, got 0.1 s')
-    with pytest.raises(ValueError, match='the controller sample time must be 0.5 s, got 1 s'):
+    with pytest.raises(ArgumentError, match='the controller sample time must be 0.5 s, got 1 s'):
         simulate(model, [[-0.5]], [[0.0]], [2.0], 0.5, 10, sample_time=1.0)
     # A model that holds a continuous one is simulated as that continuous plant.
     held = scalar().held(0.25)

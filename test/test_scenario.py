@@ -14,6 +14,7 @@ from models import two_parameter_f16
 from scipy.stats import binom
 
 from pc_robust_ros.core import mc_lqr
+from pc_robust_ros.core.errors import DesignError
 from pc_robust_ros.core.scenario import scenario_epsilon, wait_and_judge_epsilon
 
 
@@ -64,7 +65,7 @@ def test_wait_and_judge_is_monotone_and_below_the_a_priori_bound():
 
 
 def test_a_bad_beta_is_refused():
-    with pytest.raises(ValueError, match=r'^scenario_beta must be in \(0, 1\), got 0'):
+    with pytest.raises(DesignError, match=r'^scenario_beta must be in \(0, 1\), got 0'):
         wait_and_judge_epsilon(2, 25, 200, 0)
 
 

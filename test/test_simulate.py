@@ -11,6 +11,7 @@ from scipy.integrate import solve_ivp
 from pc_robust_ros.core.cost import cost_integral
 from pc_robust_ros.core.discretize import closed_loop, discretize
 from pc_robust_ros.core.draws import draw_deltas, draw_initial_states
+from pc_robust_ros.core.errors import ArgumentError
 from pc_robust_ros.core.expm import expm_batched
 from pc_robust_ros.core.simulate import BatchSimulator, simulate
 
@@ -59,7 +60,7 @@ def test_batched_expm_agrees_with_scipy(rng):
     J = np.array([[[1.0, 1.0], [0.0, 1.0]]]) * 0.5
     np.testing.assert_allclose(expm_batched(J)[0], np.exp(0.5) * np.array([[1, 0.5], [0, 1]]),
                                rtol=1e-15)
-    with pytest.raises(ValueError, match='square'):
+    with pytest.raises(ArgumentError, match='square'):
         expm_batched(np.zeros((2, 3, 4)))
 
 
@@ -157,19 +158,19 @@ def test_initial_states(rng):
     assert np.all(a[:, 2] == 0)
     shifted = draw_initial_states(rng, 10, 3, mode='random', x0=[5.0, 5.0, 5.0], cov=1e-20 * cov)
     np.testing.assert_allclose(shifted, 5.0)
-    with pytest.raises(ValueError, match='mode'):
+    with pytest.raises(ArgumentError, match='mode'):
         draw_initial_states(rng, 2, 3, mode='uniform')
-    with pytest.raises(ValueError, match='x0 is required'):
+    with pytest.raises(ArgumentError, match='x0 is required'):
         draw_initial_states(rng, 2, 3)
-    with pytest.raises(ValueError, match=r'x0 must have shape \(3,\)'):
+    with pytest.raises(ArgumentError, match=r'x0 must have shape \(3,\)'):
         draw_initial_states(rng, 2, 3, x0=[1.0, 2.0])
-    with pytest.raises(ValueError, match='cov must be positive semidefinite'):
+    with pytest.raises(ArgumentError, match='cov must be positive semidefinite'):
         draw_initial_states(rng, 2, 2, mode='random', cov=[[1.0, 0.0], [0.0, -1.0]])
-    with pytest.raises(ValueError, match='cov must be symmetric'):
+    with pytest.raises(ArgumentError, match='cov must be symmetric'):
         draw_initial_states(rng, 2, 2, mode='random', cov=[[1.0, 0.5], [0.0, 1.0]])
-    with pytest.raises(ValueError, match='rng'):
+    with pytest.raises(ArgumentError, match='rng'):
         draw_initial_states(None, 2, 2, mode='random')
-    with pytest.raises(ValueError, match='samples'):
+    with pytest.raises(ArgumentError, match='samples'):
         draw_initial_states(rng, 0, 2, x0=[0.0, 0.0])
 
 
@@ -180,24 +181,24 @@ def test_inputs_are_validated_naming_the_field(f16, gain):
         args = {**good, **kw}
         return BatchSimulator(f16, args['K'], args['deltas'], args['x0'], args['dt'])
 
-    with pytest.raises(ValueError, match='K must be 2x5, got 5x2'):
+    with pytest.raises(ArgumentError, match='K must be 2x5, got 5x2'):
         sim(K=gain.T)
-    with pytest.raises(ValueError, match=r'deltas must have shape \(S, 1\)'):
+    with pytest.raises(ArgumentError, match=r'deltas must have shape \(S, 1\)'):
         sim(deltas=np.zeros((3, 2)))
-    with pytest.raises(ValueError, match='deltas has entries that are not finite'):
+    with pytest.raises(ArgumentError, match='deltas has entries that are not finite'):
         sim(deltas=[[np.nan]])
-    with pytest.raises(ValueError, match=r'x0 must have shape \(5,\)'):
+    with pytest.raises(ArgumentError, match=r'x0 must have shape \(5,\)'):
         sim(x0=np.zeros(4))
-    with pytest.raises(ValueError, match=r'x0 must have shape \(5,\)'):
+    with pytest.raises(ArgumentError, match=r'x0 must have shape \(5,\)'):
         sim(x0=np.zeros((2, 5)))
     for dt in (0.0, -0.1, float('inf'), 'fast'):
-        with pytest.raises(ValueError, match='dt must be'):
+        with pytest.raises(ArgumentError, match='dt must be'):
             sim(dt=dt)
-    with pytest.raises(ValueError, match='divergence'):
+    with pytest.raises(ArgumentError, match='divergence'):
         BatchSimulator(f16, gain, EDGES, X0, 0.01, divergence=0.5)
-    with pytest.raises(ValueError, match='steps'):
+    with pytest.raises(ArgumentError, match='steps'):
         simulate(f16, gain, EDGES, X0, 0.01, -1)
-    with pytest.raises(ValueError, match='u must have shape'):
+    with pytest.raises(ArgumentError, match='u must have shape'):
         cost_integral([0.0, 1.0], np.zeros((2, 3, 5)), np.zeros((2, 2, 2)), f16.Q, f16.R)
     # One x0 per plant is accepted as is.
     per_plant = sim(x0=np.arange(15.0).reshape(3, 5))

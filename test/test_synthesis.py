@@ -9,6 +9,7 @@ from models import flat_model, random_model
 from truth import f16_pc, references
 
 from pc_robust_ros.core import SynthesisError, analyze, synthesize
+from pc_robust_ros.core.errors import ArgumentError, DesignError
 from pc_robust_ros.core.result import RESULT_KEYS
 
 # F-16, Theorem 3, max tr Y, Δ ~ U[-1, 1]: test/data/references.yaml (an independent
@@ -236,22 +237,24 @@ def test_gaussian_at_high_order_warns_about_unbounded_nodes(f16):
 
 
 def test_wrong_shaped_gain_is_rejected(f16):
-    with pytest.raises(ValueError, match='K must be 2x5, got 5x2'):
+    with pytest.raises(ArgumentError, match='K must be 2x5, got 5x2'):
         analyze(f16, np.zeros((5, 2)))
 
 
-@pytest.mark.parametrize(('kwargs', 'fragment'), [
-    ({'method': 'bayes'}, 'method must be one of'),
-    ({'theorem': 4}, 'theorem must be 2 or 3'),
-    ({'objective': 'trace_k'}, 'objective must be one of'),
-    ({'decay_rate': -1.0}, 'decay_rate must be >= 0'),
-    ({'theorem': 2}, 'theorem 2 needs decay_rate > 0'),
-    ({'order': -1}, 'order must be an integer >= 0'),
-    ({'method': 'mc', 'samples': 0}, 'samples must be an integer >= 1'),
-    ({'formulation': 'sparse'}, 'formulation must be one of'),
-    ({'method': 'mc', 'formulation': 'dense'}, "formulation 'dense' applies to method pc only"),
+@pytest.mark.parametrize(('kwargs', 'fragment', 'error'), [
+    ({'method': 'bayes'}, 'method must be one of', DesignError),
+    ({'theorem': 4}, 'theorem must be 2 or 3', DesignError),
+    ({'objective': 'trace_k'}, 'objective must be one of', DesignError),
+    ({'decay_rate': -1.0}, 'decay_rate must be >= 0', DesignError),
+    ({'theorem': 2}, 'theorem 2 needs decay_rate > 0', DesignError),
+    ({'order': -1}, 'order must be an integer >= 0', DesignError),
+    ({'method': 'mc', 'samples': 0}, 'samples must be an integer >= 1', DesignError),
+    ({'formulation': 'sparse'}, 'formulation must be one of', DesignError),
+    # core.problem (the scale branch's) still raises a bare ValueError here.
+    ({'method': 'mc', 'formulation': 'dense'}, "formulation 'dense' applies to method pc only",
+     ValueError),
 ])
-def test_bad_arguments_name_the_field(f16, kwargs, fragment):
+def test_bad_arguments_name_the_field(f16, kwargs, fragment, error):
     kw = {'method': 'pc', **kwargs}
-    with pytest.raises(ValueError, match=fragment):
+    with pytest.raises(error, match=fragment):
         synthesize(f16, kw.pop('method'), **kw)
