@@ -5,7 +5,10 @@ Layers, lowest first (``core`` is installed as ``pc_robust_ros.core``):
     core < params < runs < analysis < sweep < report < nodes < cli
 
 A module may import its own layer's modules and any layer below; never one above.
-Every module of the source tree is checked, imports inside functions included.
+Every module of the source tree is checked, imports inside functions included, and so
+are package imports of a layer (``from pc_robust_ros import cli``) and ``importlib``
+loads of a module named by a string. Inside ``core`` the imports form a DAG: a cycle
+hidden by a lazy import means a piece sits in the wrong module.
 """
 
 from __future__ import annotations
@@ -55,26 +58,69 @@ def layer_of(module: str) -> str | None:
     return parts[1]
 
 
-def imports(module: str, path: Path) -> list[tuple[int, str]]:
-    """Return (line, absolute module) for every import statement of a file."""
+#: Calls that load a module named by their first argument.
+LOADERS = {'import_module', '__import__'}
+
+
+def _type_checking_only(tree: ast.AST) -> set[int]:
+    """Return the ids of the import nodes under ``if TYPE_CHECKING:`` (types, not code)."""
+    out: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and ast.unparse(node.test).endswith('TYPE_CHECKING'):
+            out |= {id(n) for stmt in node.body for n in ast.walk(stmt)}
+    return out
+
+
+def imports(module: str, path: Path, *, typing: bool = True
+            ) -> list[tuple[int, str, bool]]:
+    """Return (line, absolute module, lazy) for every import of a file.
+
+    ``lazy``: the import runs inside a function. With ``typing`` False, the imports
+    under ``if TYPE_CHECKING:`` are left out (they are never executed).
+    """
     tree = ast.parse(path.read_text(), str(path))
     package = module.split('.')
-    if path.name != '__init__.py':
-        package = package[:-1]
+    if package[-1] == '__init__' or path.name != '__init__.py':
+        package = package[:-1]  # a module's package (that of an __init__ is itself)
+    skip = set() if typing else _type_checking_only(tree)
+    lazy = {id(n) for f in ast.walk(tree)
+            if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+            for n in ast.walk(f)}
     out = []
     for node in ast.walk(tree):
+        if id(node) in skip:
+            continue
+        where = (node.lineno if hasattr(node, 'lineno') else 0), id(node) in lazy
         if isinstance(node, ast.Import):
-            out.extend((node.lineno, a.name) for a in node.names)
+            out.extend((where[0], a.name, where[1]) for a in node.names)
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package[:len(package) - node.level + 1]
                 target = '.'.join(base + ([node.module] if node.module else []))
                 if node.module is None:  # from . import a, b: each a submodule
-                    out.extend((node.lineno, f'{target}.{a.name}') for a in node.names)
+                    out.extend((where[0], f'{target}.{a.name}', where[1]) for a in node.names)
                     continue
             else:
                 target = node.module or ''
-            out.append((node.lineno, target))
+            if target == 'pc_robust_ros':
+                # from pc_robust_ros import cli: a layer imported as a package attribute.
+                names = [a.name for a in node.names if a.name in RANK]
+                out.extend((where[0], f'{target}.{n}', where[1]) for n in names)
+                if len(names) == len(node.names):
+                    continue
+            out.append((where[0], target, where[1]))
+        elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant) \
+                and isinstance(node.args[0].value, str):
+            func = node.func
+            name = func.attr if isinstance(func, ast.Attribute) else getattr(func, 'id', '')
+            if name in LOADERS:
+                target = node.args[0].value
+                if target.startswith('.'):
+                    level = len(target) - len(target.lstrip('.'))
+                    rest = target.lstrip('.')
+                    target = '.'.join(package[:len(package) - level + 1] + ([rest] if rest
+                                                                             else []))
+                out.append((where[0], target, where[1]))
     return out
 
 
@@ -94,7 +140,7 @@ def test_every_layer_is_a_package_of_the_install():
 def test_imports_go_downward(module, path):
     own = layer_of(module)
     bad = []
-    for line, target in imports(module, path):
+    for line, target, _ in imports(module, path):
         top = target.split('.')[0]
         if top == 'pc_robust_ros':
             other = layer_of(target)
@@ -112,5 +158,103 @@ def test_the_checker_sees_relative_and_lazy_imports(tmp_path):
     f = tmp_path / 'x.py'
     f.write_text('from ..report import tables\n\n\ndef g():\n    import rclpy\n'
                  'from . import plots\n')
-    found = sorted(t for _, t in imports('pc_robust_ros.nodes.x', f))
-    assert found == ['pc_robust_ros.nodes.plots', 'pc_robust_ros.report', 'rclpy']
+    found = sorted((t, lazy) for _, t, lazy in imports('pc_robust_ros.nodes.x', f))
+    assert found == [('pc_robust_ros.nodes.plots', False), ('pc_robust_ros.report', False),
+                     ('rclpy', True)]
+
+
+def test_the_checker_sees_package_imports_and_importlib_loads(tmp_path):
+    f = tmp_path / 'x.py'
+    f.write_text('import importlib\nfrom importlib import import_module\n'
+                 'from pc_robust_ros import __version__, cli\n'
+                 'from pc_robust_ros import __version__ as v\n\n\n'
+                 'def g(name):\n'
+                 "    importlib.import_module('pc_robust_ros.sweep.specs')\n"
+                 "    import_module('..report.figure', __package__)\n"
+                 "    __import__('matplotlib.pyplot')\n"
+                 "    importlib.import_module(f'{name}.msg')  # not a literal: unknown\n")
+    found = sorted(t for _, t, _ in imports('pc_robust_ros.params.x', f))
+    assert found == ['importlib', 'importlib', 'matplotlib.pyplot', 'pc_robust_ros',
+                     'pc_robust_ros', 'pc_robust_ros.cli', 'pc_robust_ros.report.figure',
+                     'pc_robust_ros.sweep.specs']
+    bad = [t for _, t, _ in imports('pc_robust_ros.params.x', f)
+           if layer_of(t) is not None and RANK[layer_of(t)] > RANK['params']]
+    assert sorted(bad) == ['pc_robust_ros.cli', 'pc_robust_ros.report.figure',
+                           'pc_robust_ros.sweep.specs']
+
+
+#: TEMPORARY: the one import cycle left in core, in the scale branch's modules (issue 20):
+#: decay -> synthesis -> lower_bound -> decay (lower_bound imports decay lazily). The lead
+#: moves the shared pieces after that branch lands (issue 23); no other cycle may appear.
+KNOWN_CYCLES = [{'decay', 'synthesis', 'lower_bound'}]
+
+
+def core_graph() -> dict[str, set[str]]:
+    """Return core's import graph: module -> the core modules it imports (lazily too)."""
+    graph: dict[str, set[str]] = {}
+    for module, path in MODULES:
+        if not module.startswith('pc_robust_ros.core.'):
+            continue
+        name = module.rsplit('.', 1)[1]
+        graph[name] = set()
+        for _, target, _ in imports(module, path, typing=False):
+            parts = target.split('.')
+            if parts[:2] == ['pc_robust_ros', 'core'] and len(parts) > 2:
+                graph[name].add(parts[2])
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[set[str]]:
+    """Return the strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    out: list[set[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = set()
+            while True:
+                w = stack.pop()
+                comp.add(w)
+                if w == v:
+                    break
+            if len(comp) > 1 or v in graph.get(v, ()):
+                out.append(comp)
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_cycle_finder():
+    assert cycles({'a': {'b'}, 'b': {'c'}, 'c': {'a'}, 'd': {'a'}}) == [{'a', 'b', 'c'}]
+    assert cycles({'a': {'b'}, 'b': set()}) == []
+
+
+def test_core_is_a_dag():
+    found = cycles(core_graph())
+    unknown = [sorted(c) for c in found if c not in KNOWN_CYCLES]
+    assert not unknown, f'import cycles in core: {unknown} (move the shared piece)'
+    assert len(core_graph()) > 30  # every module, not a sample
+
+
+def test_core_imports_core_lazily_only_in_the_known_cycle():
+    lazy = []
+    for module, path in MODULES:
+        if module.startswith('pc_robust_ros.core.'):
+            name = module.rsplit('.', 1)[1]
+            lazy += [(name, line, target) for line, target, is_lazy in
+                     imports(module, path, typing=False)
+                     if is_lazy and target.startswith('pc_robust_ros.core.')
+                     and not any({name, target.split('.')[2]} <= c for c in KNOWN_CYCLES)]
+    assert not lazy, f'lazy imports inside core (a cycle hidden, or a piece misplaced): {lazy}'
