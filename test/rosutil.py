@@ -55,7 +55,7 @@ def call(node, client, request, timeout=60.0, executor=None, resend=False):
     service just discovered can go unanswered: ``wait_for_service`` returns before the
     server's reply writer has matched the client, and Fast DDS drops the reply
     ("failed to send response (timeout)"). Measured: 3 of 90 first calls with 30 s
-    timeouts under load, and 2 of 8 runs of test_configuration.py, with Fast DDS's
+    timeouts under load, and 2 of 8 runs of test_node_configuration.py, with Fast DDS's
     shared-memory transport and with UDPv4 alone.
     """
     assert client.wait_for_service(timeout_sec=timeout), f'{client.srv_name} not available'
