@@ -181,7 +181,7 @@ def test_the_solve_worker_reports_ours_and_lets_a_bug_surface(monkeypatch, f16):
         raise DesignError('theorem 2 needs decay_rate > 0, or maximize_decay')
 
     monkeypatch.setattr(core, 'design', refuse)
-    out = solve_job(dict(f16.source), settings)
+    out = solve_job(f16, settings)
     assert out == {'status': 'error', 'K': None,
                    'reason': 'theorem 2 needs decay_rate > 0, or maximize_decay'}
 
@@ -190,4 +190,4 @@ def test_the_solve_worker_reports_ours_and_lets_a_bug_surface(monkeypatch, f16):
 
     monkeypatch.setattr(core, 'design', bug)
     with pytest.raises(ValueError, match='a bug'):
-        solve_job(dict(f16.source), settings)
+        solve_job(f16, settings)

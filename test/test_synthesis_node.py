@@ -361,3 +361,74 @@ def test_bad_parameter_file_stops_with_a_clear_error(tmp_path, f16_yaml):
                         '--params-file', str(bad)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert "unknown parameter 'ordr'" in r.stderr and 'Traceback' not in r.stderr
+
+
+SPRING = """\
+/**:
+  ros__parameters:
+    model:
+      states: [x, v]
+      inputs: [f]
+      uncertainty:
+        names: [k]
+        densities: ['uniform(-1, 1)']
+      A: ['0', '1', '-2*(1 + 0.3*k)', '-0.4']
+      B: [0.0, 1.0]
+      Q: [1.0, 0.0, 0.0, 1.0]
+      R: [1.0]
+"""
+
+
+def test_a_model_file_set_is_read_and_built_once_and_handed_to_the_worker_as_built(
+        ros, f16_yaml, tmp_path, monkeypatch):
+    from concurrent.futures import Future
+
+    import pc_robust_ros.params.model_params as mp
+    from pc_robust_ros.nodes.synthesis import SynthesisNode
+
+    path = tmp_path / 'spring.yaml'
+    path.write_text(SPRING)
+    node = SynthesisNode(parameter_overrides=_overrides(f16_yaml))
+    try:
+        calls = {'read_parameters': 0, 'model_from_parameters': 0}
+
+        def counted(name):
+            real = getattr(mp, name)
+
+            def wrapper(*args, **kwargs):
+                calls[name] += 1
+                return real(*args, **kwargs)
+            return wrapper
+
+        for name in calls:
+            monkeypatch.setattr(mp, name, counted(name))
+        (r,) = node.set_parameters([Parameter('model_file', value=str(path))])
+        assert r.successful, r.reason
+        # Expanded (_pre_set), judged (_on_set), applied (_after_set): one read, one build.
+        assert calls == {'read_parameters': 1, 'model_from_parameters': 1}
+        model = node._params.snapshot().model
+        assert model.states == ('x', 'v')
+        # A refused file is read once too, and the node keeps its model.
+        path.with_name('bad.yaml').write_text(SPRING.replace("R: [1.0]", "R: [-1.0]"))
+        (r,) = node.set_parameters([Parameter('model_file', value=str(path.with_name(
+            'bad.yaml')))])
+        assert not r.successful and 'model.R must be positive definite' in r.reason
+        assert calls == {'read_parameters': 2, 'model_from_parameters': 2}
+        assert node._params.snapshot().model is model
+
+        handed = []
+
+        def submit(m, settings):
+            handed.append(m)
+            fut: Future = Future()
+            fut.set_result({'status': 'error', 'reason': 'not solved here', 'K': None})
+            return fut
+
+        monkeypatch.setattr(node._pool, 'submit', submit)
+        ok, message = node.synthesize()
+        assert (ok, message) == (False, 'error: not solved here')
+        assert handed == [model] and handed[0] is model
+        assert calls == {'read_parameters': 2, 'model_from_parameters': 2}
+    finally:
+        node.close()
+        node.destroy_node()

@@ -20,10 +20,9 @@ from pc_robust_ros.params import (
     Setting,
     default_params_file,
     default_settings_file,
-    model_from_parameters,
     read_parameters,
     read_sections,
-    resolved_model_parameters,
+    resolved_model,
 )
 from pc_robust_ros.params.ros_yaml import applies
 
@@ -131,7 +130,7 @@ class FileParameters:
             Naming the files and the field.
         """
         try:
-            return model_from_parameters(resolved_model_parameters(self.parameters, self.node))
+            return resolved_model(self.parameters, self.node)
         except ConfigError as exc:
             where = ', '.join(map(str, self.files))
             raise ConfigError(str(exc) if where in str(exc) else f'{where}: {exc}') from None

@@ -33,14 +33,13 @@ from pc_robust_ros.core.model import UncertainModel
 from pc_robust_ros.params import (
     MODEL_KEYS,
     ConfigError,
+    ModelCache,
     Setting,
     check_not_dropped,
     check_setting,
     command_line_sections,
     default_params_file,
     is_ros_own,
-    model_file_parameters,
-    model_from_parameters,
     read_parameters,
 )
 
@@ -131,6 +130,9 @@ class NodeParameters:
         self.lock = threading.Lock()
         self._on_model_change = on_model_change
         self._rules = rules
+        # One read of a model file and one build of a model per change (judged, applied
+        # and handed to the solve worker as the same object).
+        self._models = ModelCache()
         self._callbacks: list[tuple[Callable[..., Any], Callable[..., Any]]] = []
         self._declare()
         if load:
@@ -152,10 +154,10 @@ class NodeParameters:
                     for s in self.table}
         path = settings.get(_MODEL_FILE) or ''
         if path:
-            loaded = model_file_parameters(path, node.get_fully_qualified_name())
+            loaded, _ = self._models.read(path, node.get_fully_qualified_name())
             node.set_parameters([Parameter(k, value=loaded.get(k, '')) for k in MODEL_KEYS])
         model_parameters = _current_model_parameters(node)
-        model = model_from_parameters(model_parameters)
+        model = self._models.model(model_parameters)
         if self._rules is not None:
             self._rules(settings, model)
         with self.lock:
@@ -243,8 +245,7 @@ class NodeParameters:
             if p.name == _MODEL_FILE and isinstance(p.value, str) and p.value \
                     and not self.model_fixed:
                 try:
-                    loaded = model_file_parameters(p.value,
-                                                   self.node.get_fully_qualified_name())
+                    loaded, _ = self._models.read(p.value, self.node.get_fully_qualified_name())
                 except Exception:  # noqa: BLE001, S112 - refused in _on_set, with its error
                     continue
                 out.extend(Parameter(k, value=loaded.get(k, '')) for k in MODEL_KEYS
@@ -265,9 +266,11 @@ class NodeParameters:
                 if p.name in self.names:
                     settings[p.name] = value = check_setting(self.table, p.name, plain(p.value))
                     if p.name == _MODEL_FILE and value:
-                        model_file_parameters(value, self.node.get_fully_qualified_name())
+                        # As _pre_set read it when it expanded the set (its error, if any).
+                        self._models.read(value, self.node.get_fully_qualified_name(),
+                                          again=False)
             proposed = proposed_model(self.model_parameters, params)
-            model = self.model if proposed is None else model_from_parameters(proposed)
+            model = self.model if proposed is None else self._models.model(proposed)
             if self._rules is not None:
                 self._rules(settings, model)
         except PcRobustError as exc:
@@ -287,7 +290,7 @@ class NodeParameters:
             proposed = proposed_model(self.model_parameters, params)
             if proposed is not None:
                 self.model_parameters = proposed
-                self.model = model_from_parameters(proposed)
+                self.model = self._models.model(proposed)  # the model judged in _on_set
                 self.node.get_logger().info(
                     f'model changed: {self.model.hash} ({self.model.n} states, '
                     f'{self.model.m} inputs, {self.model.d} random parameters)')

@@ -21,8 +21,9 @@ import signal
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any
 
+from pc_robust_ros.core.model import UncertainModel
 from pc_robust_ros.core.names import Status
-from pc_robust_ros.params import design_arguments, model_from_parameters
+from pc_robust_ros.params import design_arguments
 
 __all__ = ['SolvePool', 'solve_job']
 
@@ -30,11 +31,13 @@ __all__ = ['SolvePool', 'solve_job']
 TERMINATE_S = 5.0
 
 
-def solve_job(model_params: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any]:
-    """Run one synthesis (in the worker process); return the result as JSON values."""
+def solve_job(model: UncertainModel, settings: dict[str, Any]) -> dict[str, Any]:
+    """Run one synthesis (in the worker process); return the result as JSON values.
+
+    The model comes as the node built it (pickled): the worker never reads or builds it.
+    """
     from pc_robust_ros.core import PcRobustError, design
 
-    model = model_from_parameters(model_params)
     try:
         r = design(model, settings['method'], **design_arguments(settings))
     except PcRobustError as exc:
@@ -76,9 +79,9 @@ class SolvePool:
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
-    def submit(self, model_params: dict[str, Any], settings: dict[str, Any]) -> Future:
-        """Start one solve; the future's result is :func:`solve_job`'s."""
-        return self._pool.submit(solve_job, model_params, settings)
+    def submit(self, model: UncertainModel, settings: dict[str, Any]) -> Future:
+        """Start one solve of the node's model; the future's result is :func:`solve_job`'s."""
+        return self._pool.submit(solve_job, model, settings)
 
     def close(self) -> None:
         """End the worker (a solve in progress is dropped) and wait until it is gone."""

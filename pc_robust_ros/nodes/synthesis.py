@@ -130,7 +130,7 @@ class _Synthesis:
             model_params, settings, model = now.model_parameters, now.settings, now.model
             t0 = time.perf_counter()
             try:
-                fut: Future = self._pool.submit(model_params, settings)
+                fut: Future = self._pool.submit(model, settings)
                 result = fut.result()
             except (BrokenProcessPool, CancelledError, RuntimeError) as exc:
                 if self._closing:

@@ -7,11 +7,12 @@ files, with the same types and the same validation.
 
 from .model_params import (
     MODEL_KEYS,
+    ModelCache,
     load_model,
-    model_file_parameters,
     model_from_parameters,
     model_parameters,
-    resolved_model_parameters,
+    read_model_file,
+    resolved_model,
 )
 from .ros_yaml import (
     ROS_OWN,
@@ -41,8 +42,8 @@ from .share import PACKAGE, default_params_file, default_settings_file, package_
 __all__ = [
     'ConfigError', 'WILDCARD', 'ROS_OWN', 'is_ros_own', 'read_parameters', 'read_sections',
     'check_not_dropped', 'command_line_sections',
-    'MODEL_KEYS', 'model_parameters', 'model_from_parameters', 'model_file_parameters',
-    'resolved_model_parameters', 'load_model', 'PACKAGE', 'default_params_file',
+    'MODEL_KEYS', 'model_parameters', 'model_from_parameters', 'read_model_file',
+    'resolved_model', 'load_model', 'ModelCache', 'PACKAGE', 'default_params_file',
     'default_settings_file', 'package_config', 'Setting', 'MODEL_FILE_SETTING', 'NODE_ONLY',
     'SYNTHESIS_SETTINGS', 'SIM_SETTINGS', 'MAX_STEPS', 'check_setting', 'resolve_settings',
     'design_arguments', 'check_synthesis_settings', 'check_sim_settings',

@@ -27,7 +27,10 @@ doubles, ...), nested maps become dotted names (``model.uncertainty.names``).
 
 from __future__ import annotations
 
+import json
 import math
+import threading
+from collections import OrderedDict
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -41,7 +44,7 @@ from .ros_yaml import ConfigError, parse_ros_scalar, read_parameters
 from .share import default_params_file
 
 __all__ = ['MODEL_KEYS', 'REQUIRED_MODEL_KEYS', 'model_parameters', 'model_from_parameters',
-           'model_file_parameters', 'resolved_model_parameters', 'load_model']
+           'read_model_file', 'resolved_model', 'load_model', 'ModelCache']
 
 
 #: The model keys, with the ROS type each takes and what it means.
@@ -168,8 +171,9 @@ def model_from_parameters(params: Mapping[str, Any]) -> UncertainModel:
         raise ConfigError(str(exc)) from None
 
 
-def model_file_parameters(path: str | Path, node: str | None = None) -> dict[str, Any]:
-    """Return the ``model.*`` parameters of a model file, checked: a whole, valid model.
+def read_model_file(path: str | Path, node: str | None = None
+                    ) -> tuple[dict[str, Any], UncertainModel]:
+    """Read a model file once and build its model once: its ``model.*`` parameters and model.
 
     Parameters
     ----------
@@ -178,31 +182,36 @@ def model_file_parameters(path: str | Path, node: str | None = None) -> dict[str
     node
         The node that loads it (a fully qualified name), or None.
 
+    Returns
+    -------
+    parameters : dict
+        The file's ``model.*`` parameters (a whole, valid model).
+    model : UncertainModel
+        The model they describe.
+
     Raises
     ------
     ConfigError
         Naming the file and the field: unreadable, no model in it, or a bad entry.
     """
     try:
-        model = model_parameters(read_parameters(path, node))
+        params = model_parameters(read_parameters(path, node))
     except ConfigError as exc:
         raise ConfigError(f'model_file {path}: {exc}') from None
-    if not model:
+    if not params:
         raise ConfigError(f'model_file {path}: holds no model.* parameters')
     try:
-        model_from_parameters(model)
+        return params, model_from_parameters(params)
     except ConfigError as exc:
         raise ConfigError(f'model_file {path}: {exc}') from None
-    return model
 
 
-def resolved_model_parameters(params: Mapping[str, Any], node: str | None = None
-                              ) -> dict[str, Any]:
-    """Return the model keys of a parameter set: those of its ``model_file`` if it names one."""
+def resolved_model(params: Mapping[str, Any], node: str | None = None) -> UncertainModel:
+    """Return the model of a parameter set: that of its ``model_file`` if it names one."""
     path = params.get('model_file')
     if isinstance(path, str) and path:
-        return model_file_parameters(path, node)
-    return model_parameters(params)
+        return read_model_file(path, node)[1]
+    return model_from_parameters(params)
 
 
 def load_model(path: str | Path | None = None, node: str | None = None) -> UncertainModel:
@@ -210,5 +219,79 @@ def load_model(path: str | Path | None = None, node: str | None = None) -> Uncer
 
     A ``model_file`` parameter in the file is followed, as the nodes follow it.
     """
-    params = read_parameters(path or default_params_file(), node)
-    return model_from_parameters(resolved_model_parameters(params, node))
+    return resolved_model(read_parameters(path or default_params_file(), node), node)
+
+
+class ModelCache:
+    """The models of the last few parameter sets and model files, each read and built once.
+
+    A node expands a ``model_file`` set before judging it, judges the set, and applies it
+    after (three callbacks of one set): the file is read once, when it is expanded, and
+    the model built then is the one judged and applied (and handed to the solve worker).
+    A model is looked up by the content of its ``model.*`` parameters, so the same
+    parameters, however they came, are built once. Thread-safe; a few entries are kept.
+    """
+
+    def __init__(self, size: int = 4) -> None:
+        self._size = size
+        self._lock = threading.Lock()
+        self._models: OrderedDict[str, UncertainModel] = OrderedDict()
+        self._files: OrderedDict[tuple[str, str | None], Any] = OrderedDict()
+
+    @staticmethod
+    def _key(params: Mapping[str, Any]) -> str:
+        return json.dumps(model_parameters(params), sort_keys=True, default=str)
+
+    def _keep(self, table: OrderedDict[Any, Any], key: Any, value: Any) -> None:
+        table[key] = value
+        table.move_to_end(key)
+        while len(table) > self._size:
+            table.popitem(last=False)
+
+    def model(self, params: Mapping[str, Any]) -> UncertainModel:
+        """Return the model of flat ``model.*`` parameters, built the first time only.
+
+        Raises
+        ------
+        ConfigError
+            As :func:`model_from_parameters` (a refused set is not kept).
+        """
+        key = self._key(params)
+        with self._lock:
+            hit = self._models.get(key)
+            if hit is not None:
+                self._models.move_to_end(key)
+                return hit
+        model = model_from_parameters(params)
+        with self._lock:
+            self._keep(self._models, key, model)
+        return model
+
+    def read(self, path: str, node: str | None = None, *, again: bool = True
+             ) -> tuple[dict[str, Any], UncertainModel]:
+        """Return :func:`read_model_file` of ``path``: read now, or (``again`` False) as last read.
+
+        The outcome is kept, a refusal too: the callback that judges a set reports the
+        error of the read that expanded it, without reading the file a second time.
+
+        Raises
+        ------
+        Exception
+            What the read raised (ConfigError for a bad file).
+        """
+        key = (str(path), node)
+        with self._lock:
+            kept = None if again else self._files.get(key)
+        if kept is None:
+            try:
+                kept = read_model_file(path, node)
+            except Exception as exc:  # noqa: BLE001 - kept, and raised to the judge below
+                kept = exc
+            with self._lock:
+                self._keep(self._files, key, kept)
+        if isinstance(kept, BaseException):
+            raise kept
+        params, model = kept
+        with self._lock:
+            self._keep(self._models, self._key(params), model)
+        return dict(params), model
