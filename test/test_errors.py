@@ -57,13 +57,21 @@ def sources() -> list[Path]:
 
 
 def builtin_raises(text: str, filename: str = '<text>') -> list[tuple[int, str]]:
-    """Return (line, name) of every ``raise`` of a forbidden builtin exception."""
+    """Return (line, name) of every ``raise`` of a forbidden builtin exception.
+
+    A module's or class's ``__getattr__`` raises AttributeError by protocol (PEP 562).
+    """
+    tree = ast.parse(text, filename)
+    protocol = {id(n) for f in ast.walk(tree)
+                if isinstance(f, ast.FunctionDef) and f.name == '__getattr__'
+                for n in ast.walk(f)}
     out = []
-    for node in ast.walk(ast.parse(text, filename)):
+    for node in ast.walk(tree):
         if not isinstance(node, ast.Raise) or node.exc is None:
             continue
         exc = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
-        if isinstance(exc, ast.Name) and exc.id in FORBIDDEN_BUILTINS:
+        if isinstance(exc, ast.Name) and exc.id in FORBIDDEN_BUILTINS and not (
+                exc.id == 'AttributeError' and id(node) in protocol):
             out.append((node.lineno, exc.id))
     return sorted(out)
 
@@ -84,8 +92,13 @@ def test_the_checker_sees_builtin_raises():
             'def k(exc):\n'
             '    raise exc\n'
             'def m():\n'
-            "    raise RuntimeError('no')\n")
-    assert builtin_raises(text) == [(3, 'ValueError'), (4, 'TypeError'), (16, 'RuntimeError')]
+            "    raise RuntimeError('no')\n"
+            'def __getattr__(name):\n'
+            '    raise AttributeError(name)\n'
+            'def n():\n'
+            '    raise AttributeError\n')
+    assert builtin_raises(text) == [(3, 'ValueError'), (4, 'TypeError'), (16, 'RuntimeError'),
+                                    (20, 'AttributeError')]
 
 
 @pytest.mark.parametrize('path', sources(), ids=lambda p: str(p.relative_to(REPO)))
