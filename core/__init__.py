@@ -22,7 +22,7 @@ from .certify import Certification, certify
 from .decay import analyze
 from .densities import Beta, Density, Gamma, Normal, Tabulated, TruncatedNormal, Uniform
 from .design import design
-from .errors import DesignError, ModelError, PcRobustError, SynthesisError
+from .errors import ArgumentError, DesignError, ModelError, PcRobustError, SynthesisError
 from .galerkin import GalerkinModel, galerkin
 from .lqr import (
     coverage_dlqr,
@@ -44,7 +44,7 @@ from .synthesis import check_design, synthesize
 
 __all__ = [
     'Beta', 'Density', 'Gamma', 'Normal', 'Tabulated', 'TruncatedNormal', 'Uniform',
-    'PcRobustError', 'ModelError', 'DesignError', 'SynthesisError',
+    'PcRobustError', 'ArgumentError', 'ModelError', 'DesignError', 'SynthesisError',
     'Method', 'Objective', 'Status', 'Formulation', 'Truncation',
     'GalerkinModel', 'galerkin', 'UncertainModel',
     'PolynomialChaos', 'gauss_rule', 'generate_expansion',

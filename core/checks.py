@@ -4,6 +4,10 @@ A value is checked where it enters a verb of ``core`` and trusted inside (python
 control checks shapes in ``_check_shape`` at its API edge in the same way). Each
 check returns the value in its working type or raises a typed error whose message
 names the field, so that every entry point that takes the value says the same thing.
+
+``sample_time`` is checked here for every verb but one: ``with_sample_time`` in
+``core/synthesis.py`` (the scale branch's, issue 20) still writes its own check, with
+the same message; it should call ``check_sample_time(value, positive=False)``.
 """
 
 from __future__ import annotations
