@@ -184,6 +184,28 @@ def test_a_ctrl_c_while_the_node_still_imports_ends_it_quietly(executable, tmp_p
     assert proc.returncode == 0 and 'Traceback' not in out.read_text(), out.read_text()
 
 
+def test_a_ctrl_c_inside_a_c_extensions_initialisation_is_a_stop_too(monkeypatch):
+    # rclpy's _rclpy_pybind11 turns a KeyboardInterrupt during its initialisation into
+    # "ImportError: initialization failed" (caused by it); seen once in a loaded full run.
+    from pc_robust_ros.nodes import executables
+
+    def interrupted(name):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise ImportError('initialization failed') from exc
+
+    monkeypatch.setattr(executables.importlib, 'import_module', interrupted)
+    assert executables.synthesis_node() == 0
+
+    def missing(name):
+        raise ImportError('no module named rclpy')
+
+    monkeypatch.setattr(executables.importlib, 'import_module', missing)
+    with pytest.raises(ImportError, match='no module named rclpy'):
+        executables.synthesis_node()
+
+
 # A signal that lands while the node is being built: rclpy's handler shuts the context
 # down, and creating the next entity fails ("the given context is not valid"), or
 # rclpy's shutdown and ours race ("rcl_shutdown already called"). Under load, 2 of 40

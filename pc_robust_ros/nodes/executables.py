@@ -25,6 +25,13 @@ def _run(module: str, main: str = 'main') -> int:
         return int(getattr(importlib.import_module(module), main)())
     except KeyboardInterrupt:
         return 0
+    except ImportError as exc:
+        # A Ctrl-C inside a C extension's initialisation (rclpy's _rclpy_pybind11) comes
+        # out as "ImportError: initialization failed" caused by the KeyboardInterrupt
+        # (seen once in a full run under load): a stop, too.
+        if isinstance(exc.__cause__, KeyboardInterrupt):
+            return 0
+        raise
 
 
 def synthesis_node() -> int:
