@@ -49,13 +49,13 @@ def ours(nonaffine, d, order):
     t0 = time.perf_counter()
     full = synthesize(model, 'pc', order=order)
     wall = time.perf_counter() - t0
-    log = r.verification.get('solver_log', [])
+    log = r.verification.solver_log or ()
     return {'status': str(r.status), 'solver': r.solver, 'solver_log': log,
             'clarabel_solved': r.solver == 'clarabel' and 'Solved' in (log[-1] if log else ''),
-            'terms': r.blocks.get('basis_terms'), 'lmi_block': max(r.blocks['sizes']),
+            'terms': r.blocks.basis_terms, 'lmi_block': max(r.blocks.sizes),
             'solve_s': r.solve_time_s, 'design_wall_s': design_wall, 'wall_s': wall,
             'trace_y': r.trace_y, 'certified_mass': full.certified_mass,
-            'mass_lower_bound': full.certified_region.get('mass_lower_bound'),
+            'mass_lower_bound': full.certified_region.mass_lower_bound,
             'worst_case_gap': full.worst_case_gap, 'peak_rss_mb': rss_mb()}
 
 

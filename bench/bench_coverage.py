@@ -76,10 +76,10 @@ def main():
         ratio = statistics.median(tc) / statistics.median(tp)
         worst = max(worst, ratio)
         emit(bench='coverage', case=name, coverage=c, sample_time=T,
-             status=str(rc.status), certificate=rc.coverage['certificate'],
+             status=str(rc.status), certificate=rc.coverage.certificate,
              certified_mass=rc.certified_mass, trace_y=rc.trace_y,
              pc_order5_trace_y=rp.trace_y, pc_order5_certified_mass=rp.certified_mass,
-             solves=rc.coverage['solves'], pc_wall_s=round(statistics.median(tp), 4),
+             solves=rc.coverage.solves, pc_wall_s=round(statistics.median(tp), 4),
              coverage_wall_s=round(statistics.median(tc), 4),
              coverage_search_s=round(statistics.median(tb), 4),
              coverage_wall_min_s=round(min(tc), 4), coverage_wall_max_s=round(max(tc), 4),

@@ -48,10 +48,10 @@ def main():
             full = pc_dlqr(model, 0.1, order=order)
             walls.append(time.perf_counter() - t0)
         wall = statistics.median(walls)
-        log = r.verification.get('solver_log', [])
+        log = r.verification.solver_log or ()
         emit(bench='discrete_f16_T0.1', order=order, status=str(r.status), solver=r.solver,
              solver_log=log[-1] if log else '', trace_y=r.trace_y, rho=r.rho,
-             max_spectral_radius=full.verification.get('max_spectral_radius'),
+             max_spectral_radius=full.verification.max_spectral_radius,
              solve_s=round(r.solve_time_s, 4), design_wall_s=round(design, 4),
              design_wall_min_s=round(min(times), 4), design_wall_max_s=round(max(times), 4),
              wall_s=round(wall, 4),
@@ -66,7 +66,7 @@ def main():
             t0 = time.perf_counter()
             a = ems_decay_factor(model, K, T, order=order)
             times.append(time.perf_counter() - t0)
-        log = a.verification.get('solver_log', [])
+        log = a.verification.solver_log or ()
         emit(bench='discrete_f16_theorem1', sample_time=T, order=order, status=str(a.status),
              rho=a.rho, solve_s=round(a.solve_time_s, 4),
              wall_s=round(statistics.median(times), 4), solver_log=log[-1] if log else '')

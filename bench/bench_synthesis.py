@@ -64,17 +64,17 @@ def main():
         r, wall, solve = timed(lambda s=S: synthesize(f16, 'mc', samples=s, seed=0), 5)
         emit(bench='f16_mc', samples=S, reduced=True, status=r.status, solver=r.solver,
              wall_s=wall, solve_s=solve, target_wall_s=10.0, target_solve_s=0.02,
-             blocks=r.blocks['count'])
+             blocks=r.blocks.count)
         r, wall, solve = timed(lambda s=S: synthesize(f16, 'mc', samples=s, seed=0,
                                                       reduce=False), 1)
         emit(bench='f16_mc', samples=S, reduced=False, status=r.status, solver=r.solver,
-             wall_s=wall, solve_s=solve, target_wall_s=10.0, blocks=r.blocks['count'])
+             wall_s=wall, solve_s=solve, target_wall_s=10.0, blocks=r.blocks.count)
 
     for reduce in (True, False):
         r, wall, solve = timed(lambda red=reduce: synthesize(f16, 'pc', order=20,
                                                              reduce=red), 5)
         emit(bench='f16_pc_order20', reduced=reduce, status=r.status, solver=r.solver,
-             wall_s=wall, solve_s=solve, blocks=r.blocks['count'],
+             wall_s=wall, solve_s=solve, blocks=r.blocks.count,
              target_solve_s=0.02 if reduce else None)
 
     # How time grows with the number of PC terms (unreduced split: one block per term).
@@ -94,7 +94,7 @@ def main():
     for order in (1, 2, 3, 4):
         r, wall, solve = timed(lambda o=order: synthesize(m3, 'pc', order=o,
                                                           worst_case_reference=False), 1)
-        terms.append(r.blocks.get('basis_terms'))
+        terms.append(r.blocks.basis_terms)
         times.append(wall)
         emit(bench='three_parameter_total_degree', order=order, terms=terms[-1],
              formulation=r.formulation, status=r.status, solver=r.solver, wall_s=wall,

@@ -281,7 +281,7 @@ def coverage_design(model: UncertainModel, coverage: float, *, confidence: float
     --------
     >>> from pc_robust_ros.params import load_model
     >>> r = coverage_design(load_model(), 0.99)   # the F-16, d ~ U(-1, 1)
-    >>> r.status, r.certified_mass >= 0.99, r.coverage['certificate']
+    >>> r.status, r.certified_mass >= 0.99, r.coverage.certificate
     ('optimal', True, 'vertices')
     """
     c = check_level(coverage, 'coverage', allow_one=True)

@@ -14,6 +14,7 @@ computation that cannot go on (an unstabilisable model, an unreadable run log) f
     │   └── DesignError               design arguments out of their set, or in conflict
     ├── ModelError (ValueError)       a malformed model, expression or density
     │   └── ExpressionError           (core.expr) an entry expression
+    ├── ResultError (ValueError)      a result or report (JSON) that does not read as one
     └── SynthesisError (RuntimeError) a synthesis that cannot be posed
 
 The layers above ``core`` add their own under the same base: ``ConfigError``
@@ -28,7 +29,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 __all__ = ['PcRobustError', 'ArgumentError', 'ModelError', 'DesignError', 'SynthesisError',
-           'typed_value_errors']
+           'ResultError', 'typed_value_errors']
 
 
 class PcRobustError(Exception):
@@ -49,6 +50,10 @@ class DesignError(ArgumentError):
 
 class SynthesisError(PcRobustError, RuntimeError):
     """A synthesis that cannot be posed: an unstabilizable model, an unbounded support, ..."""
+
+
+class ResultError(PcRobustError, ValueError):
+    """A result or report (JSON) that does not read as one; the message names the key."""
 
 
 @contextmanager

@@ -111,8 +111,8 @@ def coverage_lqr(model: UncertainModel, coverage: float, **options: Any) -> Synt
     --------
     >>> from pc_robust_ros.params import load_model
     >>> r = coverage_lqr(load_model(), 0.99)   # the F-16, d ~ U(-1, 1)
-    >>> r.certified_region['bounds'], round(r.trace_y, 2)
-    ([[-1.0, 0.98000000002]], 728.15)
+    >>> r.certified_region.bounds, round(r.trace_y, 2)
+    (((-1.0, 0.98000000002),), 728.15)
     """
     return coverage_design(model, coverage, **options)
 
@@ -181,7 +181,7 @@ def pc_dlqr(model: UncertainModel, sample_time: float, order: int = 5, **options
     --------
     >>> from pc_robust_ros.params import load_model
     >>> r = pc_dlqr(load_model(), 0.4, order=3)   # the F-16, sampled at 2.5 Hz
-    >>> r.status, r.verification['max_spectral_radius'] < 1
+    >>> r.status, r.verification.max_spectral_radius < 1
     ('optimal', True)
     """
     T = check_sample_time(sample_time, positive=True)

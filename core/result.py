@@ -4,12 +4,24 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .names import Formulation, Method, Status
+from .record import (
+    Record,
+    choice_of,
+    integer,
+    key,
+    matrix,
+    number,
+    record_of,
+    text,
+    to_jsonable,
+)
+from .result_parts import Blocks, CertifiedRegion, Coverage, Scenario, Verification
 
 __all__ = ['SynthesisResult', 'RESULT_KEYS', 'to_jsonable', 'design_name']
 
@@ -24,65 +36,42 @@ RESULT_KEYS = (
 )
 
 
-def design_name(report: Any, *, for_path: bool = False) -> str | None:
-    """Return the name of a design from its result (or report) dict, or None.
+def design_name(result: SynthesisResult | None, *, for_path: bool = False) -> str | None:
+    """Return the name of a design from its result, or None.
 
     ``PC order 5``, ``MC S=200 seed 0``, ``worst case``, ``coverage 0.999``; with
     ``for_path``, the same as a file-name part: ``pc_order5``, ``mc_S200_seed0``,
     ``worst_case``, ``coverage0.999``. A
     discrete-time design adds its sample time: ``PC order 5 T=0.4 s``, ``pc_order5_T0.4``.
     """
-    if not report:
+    if not result:
         return None
-    name = _method_name(report, for_path)
-    T = report.get('sample_time') or 0
+    name = _method_name(result, for_path)
+    T = result.sample_time or 0
     if name is None or not T:
         return name
     return f'{name}_T{T:g}' if for_path else f'{name} T={T:g} s'
 
 
-def _method_name(report: Any, for_path: bool) -> str | None:
-    try:
-        method = Method(report.get('method'))
-    except ValueError:
+def _method_name(r: SynthesisResult, for_path: bool) -> str | None:
+    method = r.method
+    if method is None:
         return None
     if method is Method.PC:
-        return f'pc_order{report.get("order")}' if for_path else f'PC order {report.get("order")}'
+        return f'pc_order{r.order}' if for_path else f'PC order {r.order}'
     if method is Method.PC_LOWER_BOUND:
-        return (f'pc_lb_order{report.get("order")}' if for_path else
-                f'PC lower bound order {report.get("order")}')
+        return f'pc_lb_order{r.order}' if for_path else f'PC lower bound order {r.order}'
     if method is Method.MC:
-        s, seed = report.get('samples'), report.get('seed')
-        return f'mc_S{s}_seed{seed}' if for_path else f'MC S={s} seed {seed}'
+        return f'mc_S{r.samples}_seed{r.seed}' if for_path else f'MC S={r.samples} seed {r.seed}'
     if method is Method.COVERAGE:
-        c = (report.get('coverage') or {}).get('requested')
+        c = r.coverage.requested if r.coverage is not None else None
         level = '' if c is None else f'{c:g}'
         return f'coverage{level}' if for_path else f'coverage {level}'.rstrip()
     return 'worst_case' if for_path else 'worst case'
 
 
-def to_jsonable(obj: Any) -> Any:
-    """Return ``obj`` with numpy values turned into plain JSON values (non-finite -> None)."""
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, (np.integer, int)):
-        return int(obj)
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, str):
-        return str(obj)  # an enumeration member becomes its value
-    return obj
-
-
 @dataclass(frozen=True)
-class SynthesisResult:
+class SynthesisResult(Record):
     """The outcome of an analysis (Theorem 1) or a synthesis (Theorems 2, 3).
 
     Attributes
@@ -135,32 +124,35 @@ class SynthesisResult:
         comparisons (``central_box``, ``pc``, ``worst_case``); None otherwise.
     """
 
-    K: FloatArray | None
-    P: FloatArray | None
-    Y: FloatArray | None
-    W: FloatArray | None
-    trace_y: float | None
-    p_norm: float | None
-    alpha: float | None
-    status: Status
-    reason: str
-    solver: str
-    solve_time_s: float
-    n_variables: int
-    blocks: dict[str, Any]
-    method: Method
-    order: int | None
-    samples: int | None
-    seed: int | None
-    formulation: Formulation
-    verification: dict[str, Any] = field(default_factory=dict)
-    worst_case_gap: float | None = None
-    certified_region: dict[str, Any] = field(default_factory=dict)
-    certified_mass: float | None = None
-    scenario_epsilon: float | None = None
-    scenario: dict[str, Any] | None = None
-    sample_time: float = 0.0
-    coverage: dict[str, Any] | None = None
+    derived: ClassVar[tuple[str, ...]] = ('rho',)
+
+    K: FloatArray | None = key(matrix, required=True)
+    P: FloatArray | None = key(matrix, required=True)
+    Y: FloatArray | None = key(matrix, required=True)
+    W: FloatArray | None = key(matrix, required=True)
+    trace_y: float | None = key(number, required=True)
+    p_norm: float | None = key(number, required=True)
+    alpha: float | None = key(number, required=True)
+    status: Status = key(choice_of(Status), required=True)
+    reason: str = key(text, required=True)
+    solver: str = key(text, required=True)
+    solve_time_s: float = key(number, required=True)
+    n_variables: int = key(integer, required=True)
+    blocks: Blocks = key(record_of(Blocks), empty=Blocks.empty, required=True)
+    method: Method = key(choice_of(Method), required=True)
+    order: int | None = key(integer, required=True)
+    samples: int | None = key(integer, required=True)
+    seed: int | None = key(integer, required=True)
+    formulation: Formulation = key(choice_of(Formulation), required=True)
+    verification: Verification = key(record_of(Verification), empty=Verification.empty)
+    worst_case_gap: float | None = key(number)
+    certified_region: CertifiedRegion = key(record_of(CertifiedRegion),
+                                            empty=CertifiedRegion.empty)
+    certified_mass: float | None = key(number)
+    scenario_epsilon: float | None = key(number)
+    scenario: Scenario | None = key(record_of(Scenario))
+    sample_time: float | None = key(number, default=0.0)
+    coverage: Coverage | None = key(record_of(Coverage))
     #: Internal: the block points (coefficients g_k) that carry the certificate.
     points: FloatArray | None = field(default=None, repr=False, compare=False)
 
@@ -169,6 +161,17 @@ class SynthesisResult:
         """Return a result without a gain: ``status`` and why, with the posing ``fields``."""
         return cls(K=None, P=None, Y=None, W=None, trace_y=None, p_norm=None, alpha=None,
                    status=status, reason=reason, **fields)
+
+    @classmethod
+    def error(cls, reason: str) -> SynthesisResult:
+        """Return the result of a design that raised before it was posed: status ``error``.
+
+        It holds only ``status``, ``reason`` and ``K`` (None), and writes only those.
+        """
+        return cls.failure(Status.ERROR, reason, solver=None, solve_time_s=None,
+                           n_variables=None, blocks=Blocks.empty(), method=None, order=None,
+                           samples=None, seed=None, formulation=None, sample_time=None,
+                           json_keys=('status', 'reason', 'K'))
 
     @property
     def rho(self) -> float | None:
@@ -182,9 +185,30 @@ class SynthesisResult:
         """Return True when the solve is optimal (a gain that can be used)."""
         return self.status is Status.OPTIMAL and self.K is not None
 
+    @classmethod
+    def layout(cls) -> tuple[str, ...]:
+        """Return the keys of a result made in code: :data:`RESULT_KEYS`."""
+        return RESULT_KEYS
+
+    @classmethod
+    def from_dict(cls, d: Any, where: str = '') -> SynthesisResult:
+        """Return the result of its :meth:`to_dict` (or of a report that holds it).
+
+        ``from_dict(r.to_dict()).to_dict() == r.to_dict()``, and the arrays are equal.
+        A key the object lacks (a report published by another tool, or logged by an
+        older version) reads as None (the parts as empty records); a key it does not
+        name is kept in :attr:`extra`.
+
+        Raises
+        ------
+        ResultError
+            If a key has a value of the wrong type (the message names it).
+        """
+        return super().from_dict(d, where)
+
     def to_dict(self) -> dict[str, Any]:
-        """Return the result as plain JSON values, with exactly :data:`RESULT_KEYS`."""
-        return {k: to_jsonable(getattr(self, k)) for k in RESULT_KEYS}
+        """Return the result as plain JSON values: :data:`RESULT_KEYS`, or the keys read."""
+        return super().to_dict()
 
     def summary(self) -> str:
         """Return a one-line summary: status, tr Y, ||P||, solve time."""

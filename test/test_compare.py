@@ -18,7 +18,7 @@ from truth import references
 from pc_robust_ros import __version__
 from pc_robust_ros.analysis import CompareError, compare, fit_decay_rate, quantile, read_run
 from pc_robust_ros.cli.compare import add_arguments, run
-from pc_robust_ros.core import synthesize
+from pc_robust_ros.core import SynthesisResult, synthesize
 from pc_robust_ros.core.draws import draw_deltas, draw_initial_states
 from pc_robust_ros.core.simulate import simulate
 from pc_robust_ros.report.compare_outputs import write_outputs
@@ -32,15 +32,18 @@ LABELS = ['PC order 5', 'MC S=50 seed 1', 'worst case', 'zero']
 
 def write_sim_run(log_dir, model, K, deltas, x0, *, dt=DT, steps=STEPS, report=None,
                   gain_topic='/pc_synthesis/gain', node='/f16_sim', seed=0, x0_mode='random',
-                  chunk_size=64 * 1024, t0_ns=1_700_000_000_000_000_000, sample_time=None):
+                  chunk_size=64 * 1024, t0_ns=1_700_000_000_000_000_000, sample_time=None,
+                  label_report=True):
     """Write a run through the simulator node's own log (runs.simulation.SimulationLog).
 
     ``sample_time``: None writes a run_info without the controller keys (a run of an
     older simulator, continuous); a number, the controller sample time used.
-    Returns the run directory and the SimulationResult it logs.
+    ``label_report``: name the run from the report (False: from the gain topic, for a
+    report that does not read). Returns the run directory and the SimulationResult it logs.
     """
     res = simulate(model, K, deltas, x0, dt, steps, sample_time=sample_time or 0.0)
-    design = design_label(gain_topic, report)
+    design = design_label(gain_topic, SynthesisResult.from_dict(report)
+                          if report is not None and label_report else None)
     info = {'run_id': f'{t0_ns // 1_000_000}_{design}', 'design': design,
             'gain_topic': gain_topic, 'gain': np.asarray(K).tolist(), 'seed': seed,
             'samples': int(deltas.shape[0]), 'dt': dt, 'steps': steps, 'duration': steps * dt,
@@ -96,7 +99,7 @@ def runs(tmp_path_factory, f16, designs, draws):
                                  gain_topic=f'/{key}_synthesis/gain')
     out['zero'] = write_sim_run(base, f16, np.zeros((f16.m, f16.n)), deltas, x0,
                                 gain_topic='/zero/gain')
-    lo, hi = designs['pc'].certified_region['bounds'][0]
+    lo, hi = designs['pc'].certified_region.bounds[0]
     inside = np.random.default_rng(8).uniform(lo, hi, (SAMPLES, 1))
     out['pc_inside'] = write_sim_run(base / 'inside', f16, designs['pc'].K, inside, x0,
                                      report=designs['pc'].to_dict(),
@@ -130,8 +133,8 @@ def test_labels_stability_and_common_random_numbers(comparison):
         assert x.summary['stability']['diverged_fraction'] == 0.0
         assert not x.data.truncated and x.data.steps_read == STEPS
         assert x.warnings == ()
-    assert pc.summary['synthesis']['lmi_size'] == 72
-    assert mc.summary['synthesis']['scenario_epsilon'] == pytest.approx(
+    assert pc.summary['synthesis'].lmi_size == 72
+    assert mc.summary['synthesis'].scenario_epsilon == pytest.approx(
         references()['scenario_epsilon']['samples'][50], abs=1e-5)
 
 
@@ -192,7 +195,7 @@ def test_the_certified_bound_holds_where_the_plants_are_certified(comparison, ru
     np.testing.assert_allclose(pc.bound, cert['kappa'] * pc.mean_square[0]
                                * np.exp(-cert['alpha'] * pc.t), rtol=1e-12)
     # U[-1, 1] draws: about 7% of the plants lie outside [-0.932, 0.932].
-    lo, hi = designs['pc'].certified_region['bounds'][0]
+    lo, hi = designs['pc'].certified_region.bounds[0]
     inside = (runs['pc'][1].max_real_eig < 0)  # all stable, but not all certified
     assert inside.all()
     deltas = pc.data.deltas[:, 0]
@@ -316,6 +319,19 @@ def test_different_draws_are_flagged(f16, runs, designs, tmp_path):
     assert comp.common_random_numbers is False
     assert any('not on common random numbers' in w for w in comp.warnings)
     assert [d.label for d in comp.designs] == ['PC order 5 #1', 'PC order 5 #2']
+
+
+def test_a_report_that_does_not_read_is_left_out_by_name(f16, designs, draws, tmp_path):
+    deltas, x0 = draws
+    report = {**designs['pc'].to_dict(), 'sample_time': 'fast'}
+    run_dir, _ = write_sim_run(tmp_path, f16, designs['pc'].K, deltas[:20], x0[:20],
+                               steps=20, report=report, label_report=False)
+    d = compare([run_dir]).designs[0]
+    assert d.data.report is None and d.summary['synthesis'] is None
+    assert ("/pc_synthesis/report is not a synthesis report (sample_time must be a number or "
+            "null, got 'fast'): it is left out") in d.warnings
+    assert 'run_info says a synthesis report was logged, but it is not in the file' in \
+        d.warnings
 
 
 def test_a_path_that_is_not_a_run_is_a_clear_error(tmp_path, capsys):

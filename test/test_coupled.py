@@ -99,7 +99,7 @@ def test_chunked_paths_give_the_same_values(monkeypatch):
     monkeypatch.setattr(verify_mod, 'CHUNK_ENTRIES', 300)
     monkeypatch.setattr(pc_mod, 'PROJECTION_CHUNK', 7)
     chunked = figures()
-    assert direct[0]['kind'] == 'hull' and 0 < direct[1] < 1
+    assert direct[0].kind == 'hull' and 0 < direct[1] < 1
     assert chunked[:4] == direct[:4]
     for T, T2 in zip(direct[4], chunked[4], strict=True):
         assert np.abs(T - T2).max() < 1e-14
@@ -118,10 +118,10 @@ def test_non_affine_certified_mass_is_measured_on_a_seeded_sample():
     m = coupled_model(True, 3)
     r = synthesize(m, 'pc', order=2, worst_case_reference=False)
     cr = r.certified_region
-    assert cr['kind'] == 'sample' and cr['samples'] == verify_mod.CERTIFICATE_SAMPLES
+    assert cr.kind == 'sample' and cr.samples == verify_mod.CERTIFICATE_SAMPLES
     # Independently: the same seeded draws, the decay inequality at each plant.
     rng = np.random.default_rng(verify_mod.CERTIFICATE_SEED)
-    delta = np.column_stack([rng.uniform(-1, 1, cr['samples']) for _ in range(3)])
+    delta = np.column_stack([rng.uniform(-1, 1, cr.samples) for _ in range(3)])
     A, B = coupled_matrices(True, 3)
     holds = stable = 0
     for x in delta:
@@ -129,12 +129,12 @@ def test_non_affine_certified_mass_is_measured_on_a_seeded_sample():
         M = Acl.T @ r.P + r.P @ Acl
         holds += np.linalg.eigvals(np.linalg.solve(r.P, M)).real.max() <= 1e-9
         stable += np.linalg.eigvals(Acl).real.max() < 0
-    assert r.certified_mass == holds / cr['samples']
-    assert cr['robustly_stable_fraction'] == stable / cr['samples']
-    if holds == cr['samples']:
+    assert r.certified_mass == holds / cr.samples
+    assert cr.robustly_stable_fraction == stable / cr.samples
+    if holds == cr.samples:
         # Clopper-Pearson with every trial a success: (1 - confidence)^(1/n).
-        assert cr['mass_lower_bound'] == pytest.approx(
-            (1 - cr['confidence']) ** (1 / cr['samples']), rel=1e-9)
+        assert cr.mass_lower_bound == pytest.approx(
+            (1 - cr.confidence) ** (1 / cr.samples), rel=1e-9)
 
 
 def test_clopper_pearson_against_the_binomial_tail():
@@ -182,9 +182,9 @@ def test_many_non_affine_parameters_stay_within_memory():
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     r = synthesize(m, 'pc', order=2)
     grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
-    assert r.ok and r.certified_region['kind'] == 'sample'
+    assert r.ok and r.certified_region.kind == 'sample'
     assert grown_mb < 500
-    assert math.isfinite(r.verification['expected_cost'])
+    assert math.isfinite(r.verification.expected_cost)
 
 
 def test_model_json_with_an_unbounded_parameter(tmp_path):
@@ -211,15 +211,15 @@ def test_what_does_not_fit_the_budget_is_said_and_the_design_returns():
     m = flat_model(A, [[0.0], [1.0], [0.0], [0.5]], np.eye(4), [[1.0]],
                    names=tuple(f'd{i}' for i in range(1, 9)), densities=['uniform(-1, 1)'] * 8)
     r = synthesize(m, 'mc', samples=400, verify=False)  # > HULL_POINTS[8]
-    assert r.ok and r.blocks['hull_vertices'] == 400
-    assert r.blocks['reduction'] == ('hull of 400 points in 8 dimensions not computed: its '
+    assert r.ok and r.blocks.hull_vertices == 400
+    assert r.blocks.reduction == ('hull of 400 points in 8 dimensions not computed: its '
                                      'facets would exceed the memory and time budget; all '
                                      'points kept')
     assert r.certified_mass is None
-    assert r.certified_region['mass_method'] == ('not computed: the hull of 400 points in 8 '
+    assert r.certified_region.mass_method == ('not computed: the hull of 400 points in 8 '
                                                  'dimensions is beyond the memory and time '
                                                  'budget')
-    assert r.worst_case_gap is not None and r.verification['worst_case_reference'] == 'computed'
+    assert r.worst_case_gap is not None and r.verification.worst_case_reference == 'computed'
 
 
 def test_a_basis_or_lmi_beyond_the_budget_is_refused_by_size():
@@ -237,10 +237,10 @@ def test_a_basis_or_lmi_beyond_the_budget_is_refused_by_size():
 
 def test_a_skipped_or_impossible_reference_says_why():
     r = synthesize(coupled_model(False, 3), 'pc', order=1, worst_case_reference=False)
-    assert r.verification['worst_case_reference'] == 'skipped (worst_case_reference is false)'
+    assert r.verification.worst_case_reference == 'skipped (worst_case_reference is false)'
     normal = coupled_model(False, 3)
     p = dict(normal.source)
     p['model.uncertainty.densities'] = ['normal(0, 0.3)'] * 3
     from pc_robust_ros.params import model_from_parameters
     r = synthesize(model_from_parameters(p), 'pc', order=1)
-    assert r.worst_case_gap is None and 'worst_case_reference' not in r.verification
+    assert r.worst_case_gap is None and r.verification.worst_case_reference is None

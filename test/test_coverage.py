@@ -41,20 +41,20 @@ def _cost_lmi_max_eig(model, K, P, delta):
 
 
 def test_the_box_mass_is_exact(normal_999, uniform_99):
-    (lo, hi), = normal_999.certified_region['bounds']
+    (lo, hi), = normal_999.certified_region.bounds
     mass = st.norm(0, 0.5).cdf(hi) - st.norm(0, 0.5).cdf(lo)
     assert mass >= 0.999
     assert normal_999.certified_mass == pytest.approx(mass, abs=1e-14)
-    (lo, hi), = uniform_99.certified_region['bounds']
+    (lo, hi), = uniform_99.certified_region.bounds
     mass = st.uniform(-1, 2).cdf(hi) - st.uniform(-1, 2).cdf(lo)
     assert mass >= 0.99 and uniform_99.certified_mass == pytest.approx(mass, abs=1e-14)
-    assert normal_999.coverage['certificate'] == 'vertices'
-    assert normal_999.coverage['mass_method'].startswith('exact')
+    assert normal_999.coverage.certificate == 'vertices'
+    assert normal_999.coverage.mass_method.startswith('exact')
 
 
 def test_the_box_certificate_holds_at_its_vertices(normal_f16, normal_999):
     r = normal_999
-    (lo, hi), = r.certified_region['bounds']
+    (lo, hi), = r.certified_region.bounds
     assert _cost_lmi_max_eig(normal_f16, r.K, r.P, [[lo], [hi]]) <= 1e-7
     # ... so on the whole interval (affine in Δ), and not much beyond it: it is tight.
     inside = np.linspace(lo, hi, 201)[:, None]
@@ -80,7 +80,7 @@ def test_the_best_interval_against_a_brute_force_scan(normal_f16, normal_999):
     a, b, cc = np.polyfit(grid[k - 1:k + 2], scan[k - 1:k + 2], 2)
     s_best, best = -b / (2 * a), cc - b * b / (4 * a)
     r = normal_999
-    (lo, hi), = r.certified_region['bounds']
+    (lo, hi), = r.certified_region.bounds
     s_found = F.cdf(lo) / (1 - c)
     assert r.trace_y >= scan.max()
     assert r.trace_y == pytest.approx(best, rel=1e-6)
@@ -91,12 +91,12 @@ def test_the_best_interval_against_a_brute_force_scan(normal_f16, normal_999):
 
 def test_the_faces_cost_the_same_at_an_inner_optimum(normal_999):
     """KKT: moving tail mass from one free face to the other gains nothing at the optimum."""
-    lower, upper = normal_999.coverage['face_costs']
-    assert not lower['at_support_end'] and not upper['at_support_end']
+    lower, upper = normal_999.coverage.face_costs
+    assert not lower.at_support_end and not upper.at_support_end
     # To the precision the search stops at: less than 1e-7 of tr Y left to gain, i.e. a
     # slope dJ/ds <= 0.08 for the curvature of this model, 1% of the face costs.
-    assert lower['d_objective_d_tail'] == pytest.approx(upper['d_objective_d_tail'], rel=1e-2)
-    assert lower['tail_mass'] + upper['tail_mass'] == pytest.approx(0.001, rel=1e-6)
+    assert lower.d_objective_d_tail == pytest.approx(upper.d_objective_d_tail, rel=1e-2)
+    assert lower.tail_mass + upper.tail_mass == pytest.approx(0.001, rel=1e-6)
 
 
 def test_normal_f16_beats_every_pc_order_and_the_central_box(normal_f16, normal_999):
@@ -110,11 +110,11 @@ def test_normal_f16_beats_every_pc_order_and_the_central_box(normal_f16, normal_
             covering.append(order)
             assert r.trace_y > pc.trace_y, order
     assert covering == list(range(5, 13))
-    central = r.coverage['central_box']
-    assert central['mass'] >= 0.999 and central['bounds'][0][0] == -central['bounds'][0][1]
-    assert r.trace_y > central['trace_y'] + 1.0
-    assert r.coverage['pc']['order'] == 5
-    assert r.coverage['pc']['trace_y'] == pytest.approx(678.645, abs=1e-3)
+    central = r.coverage.central_box
+    assert central.mass >= 0.999 and central.bounds[0][0] == -central.bounds[0][1]
+    assert r.trace_y > central.trace_y + 1.0
+    assert r.coverage.pc.order == 5
+    assert r.coverage.pc.trace_y == pytest.approx(678.645, abs=1e-3)
 
 
 def test_uniform_f16_lies_between_pc_order_5_and_the_worst_case(f16, uniform_99):
@@ -123,18 +123,18 @@ def test_uniform_f16_lies_between_pc_order_5_and_the_worst_case(f16, uniform_99)
     pc5 = pc_lqr(f16, order=5)
     assert pc5.certified_mass < 0.99
     assert wc < r.trace_y < pc5.trace_y
-    assert r.trace_y > r.coverage['central_box']['trace_y']
+    assert r.trace_y > r.coverage.central_box.trace_y
     # The optimum puts the whole excluded mass at the upper face.
-    assert r.certified_region['bounds'] == [[-1.0, pytest.approx(0.98, abs=1e-9)]]
-    lower, upper = r.coverage['face_costs']
-    assert lower['at_support_end'] and upper['d_objective_d_tail'] > lower['d_objective_d_tail']
-    assert r.coverage['worst_case']['trace_y'] == pytest.approx(wc, rel=1e-9)
+    assert r.certified_region.bounds == ((-1.0, pytest.approx(0.98, abs=1e-9)),)
+    lower, upper = r.coverage.face_costs
+    assert lower.at_support_end and upper.d_objective_d_tail > lower.d_objective_d_tail
+    assert r.coverage.worst_case.trace_y == pytest.approx(wc, rel=1e-9)
 
 
 def test_coverage_one_of_a_bounded_model_is_the_worst_case(f16):
     r = coverage_lqr(f16, 1.0)
     wc = worst_case_lqr(f16)
-    assert r.certified_region['bounds'] == [[-1.0, 1.0]] and r.certified_mass == 1.0
+    assert r.certified_region.bounds == ((-1.0, 1.0),) and r.certified_mass == 1.0
     assert r.trace_y == pytest.approx(wc.trace_y, rel=1e-8)
     np.testing.assert_allclose(r.K, wc.K, rtol=1e-3, atol=1e-6)
 
@@ -151,29 +151,29 @@ def test_a_polynomial_model_is_proved_on_its_box():
     A = [['0', '1'], ['-1 - 0.5*d - 0.3*d**2', '-0.5 + 0.2*d']]
     m = flat_model(A, [[0.0], [1.0]], np.eye(2), [[1.0]], densities=('normal(0, 0.5)',))
     r = coverage_lqr(m, 0.99)
-    assert r.status == 'optimal' and r.coverage['certificate'] == 'hull'
-    (lo, hi), = r.certified_region['bounds']
+    assert r.status == 'optimal' and r.coverage.certificate == 'hull'
+    (lo, hi), = r.certified_region.bounds
     assert st.norm(0, 0.5).cdf(hi) - st.norm(0, 0.5).cdf(lo) >= 0.99
     grid = np.linspace(lo, hi, 4001)[:, None]
     assert _cost_lmi_max_eig(m, r.K, r.P, grid) <= 1e-7
-    assert r.trace_y > r.coverage['central_box']['trace_y']
+    assert r.trace_y > r.coverage.central_box.trace_y
 
 
 def test_a_held_model_is_certified_on_a_sample(f16):
     r = coverage_dlqr(f16, 0.1, 0.99, compare=False)
     assert r.status == 'optimal' and r.sample_time == 0.1
     cov = r.coverage
-    assert cov['certificate'] == 'sample' and cov['met']
-    assert r.certified_region['kind'] == 'sample'
-    assert cov['mass_lower_bound'] >= 0.99 and r.certified_region['confidence'] == 0.99
-    assert r.verification['max_spectral_radius'] < 1
+    assert cov.certificate == 'sample' and cov.met
+    assert r.certified_region.kind == 'sample'
+    assert cov.mass_lower_bound >= 0.99 and r.certified_region.confidence == 0.99
+    assert r.verification.max_spectral_radius < 1
     # The sample checks the LMI the box carries, the cost bound included: recheck it.
-    assert 'A_cl^T P A_cl - exp(-alpha T) P + Q + K^T R K' in r.certified_region['description']
+    assert 'A_cl^T P A_cl - exp(-alpha T) P + Q + K^T R K' in r.certified_region.description
     from pc_robust_ros.core.verify import CERTIFICATE_SEED, cost_lmi_max
     rng = np.random.default_rng(CERTIFICATE_SEED)
     held = f16.held(0.1)
-    delta = held.parameters[0].density.sample(rng, r.certified_region['samples'])[:, None]
-    alpha = r.verification['decay_rate_requested']  # imposed; r.alpha is what P proves
+    delta = held.parameters[0].density.sample(rng, r.certified_region.samples)[:, None]
+    alpha = r.verification.decay_rate_requested  # imposed; r.alpha is what P proves
     lam = cost_lmi_max(held, r.P, r.K, alpha, held.closed_loop(r.K, delta))
     assert np.mean(lam <= 1e-9) == pytest.approx(r.certified_mass, abs=1e-12)
 
@@ -181,19 +181,19 @@ def test_a_held_model_is_certified_on_a_sample(f16):
 def test_two_parameters_shape_the_box(f16):
     m = two_parameter_f16(f16)
     r = coverage_lqr(m, 0.99)
-    assert r.status == 'optimal' and r.coverage['search'].startswith('SLSQP')
-    bounds = r.certified_region['bounds']
+    assert r.status == 'optimal' and r.coverage.search.startswith('SLSQP')
+    bounds = r.certified_region.bounds
     mass = math.prod(st.uniform(-1, 2).cdf(u) - st.uniform(-1, 2).cdf(lo) for lo, u in bounds)
     assert mass >= 0.99 and r.certified_mass == pytest.approx(mass, abs=1e-12)
     corners = np.array([[a, b] for a in bounds[0] for b in bounds[1]])
     assert _cost_lmi_max_eig(m, r.K, r.P, corners) <= 1e-7
-    assert r.trace_y > r.coverage['central_box']['trace_y'] + 0.5
-    assert r.trace_y > r.coverage['pc']['trace_y'] > r.coverage['worst_case']['trace_y']
+    assert r.trace_y > r.coverage.central_box.trace_y + 0.5
+    assert r.trace_y > r.coverage.pc.trace_y > r.coverage.worst_case.trace_y
 
 
 def test_without_duals_the_gradient_is_taken_by_solves(normal_f16, normal_999):
     r = coverage_lqr(normal_f16, 0.999, solver='cvxpy:CLARABEL', compare=False)
-    assert r.coverage['finite_difference_solves'] > 0
+    assert r.coverage.finite_difference_solves > 0
     assert r.trace_y == pytest.approx(normal_999.trace_y, rel=1e-6)
 
 

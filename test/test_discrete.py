@@ -146,24 +146,24 @@ def test_discrete_design_approaches_the_continuous_one_as_t_goes_to_zero(f16):
 def test_discrete_verification_uses_spectral_radius_and_stein_cost(f16):
     r = pc_dlqr(f16, 0.4, order=3, worst_case_reference=False)
     v = r.verification
-    assert r.ok and v['max_real_eig'] is None and v['robustly_stable']
+    assert r.ok and v.max_real_eig is None and v.robustly_stable
     held = f16.held(0.4)
     grid = np.linspace(-1, 1, 2001)[:, None]
     rad = np.abs(np.linalg.eigvals(held.closed_loop(r.K, grid))).max()
-    assert v['max_spectral_radius'] == pytest.approx(rad, rel=1e-12)
+    assert v.max_spectral_radius == pytest.approx(rad, rel=1e-12)
     # E[tr P_Δ] against scipy's Stein solver with 64 Gauss-Legendre nodes.
     x, w = np.polynomial.legendre.leggauss(64)
     Acl = held.closed_loop(r.K, x[:, None])
     QK = f16.Q + r.K.T @ f16.R @ r.K
     ref = sum(wk / 2 * np.trace(sla.solve_discrete_lyapunov(a.T, QK))
               for wk, a in zip(w, Acl, strict=True))
-    assert v['expected_cost'] == pytest.approx(ref, rel=1e-9)
+    assert v.expected_cost == pytest.approx(ref, rel=1e-9)
     cost, _ = expected_cost(held, r.K)
     assert cost == pytest.approx(ref, rel=1e-9)
     # What the certificate covers for a held plant: a sampled fraction, with a bound.
     cr = r.certified_region
-    assert cr['kind'] == 'sample' and r.certified_mass == 1.0
-    assert 'A_cl^T P A_cl ⪯ exp(-alpha T) P' in cr['description']
+    assert cr.kind == 'sample' and r.certified_mass == 1.0
+    assert 'A_cl^T P A_cl ⪯ exp(-alpha T) P' in cr.description
 
 
 def test_continuous_gain_breaks_at_slow_sampling_where_the_discrete_one_holds(f16):
@@ -172,7 +172,7 @@ def test_continuous_gain_breaks_at_slow_sampling_where_the_discrete_one_holds(f1
     grid = np.linspace(-1, 1, 201)[:, None]
     assert np.abs(np.linalg.eigvals(held.closed_loop(c.K, grid))).max() > 1.5
     d = pc_dlqr(f16, 0.4, order=5, worst_case_reference=False)
-    assert d.ok and d.verification['max_spectral_radius'] < 0.96
+    assert d.ok and d.verification.max_spectral_radius < 0.96
 
 
 def test_monte_carlo_and_worst_case_counterparts(f16):
@@ -185,7 +185,7 @@ def test_monte_carlo_and_worst_case_counterparts(f16):
     discrete = UncertainModel(model.parameters, model.A, model.B, model.Q, model.R,
                               model.states, model.inputs, sample_time=1.0)
     v = synthesize(discrete, 'worst_case', **FAST)
-    assert v.ok and v.blocks['points'] == 2  # the two vertices of [-1, 1]
+    assert v.ok and v.blocks.points == 2  # the two vertices of [-1, 1]
 
 
 def test_sample_time_errors_name_the_field(f16):
@@ -232,8 +232,8 @@ def test_a_discrete_model_file_and_its_report(tmp_path):
     r = synthesize(model, 'pc', order=3)
     d = r.to_dict()
     assert d['sample_time'] == 0.1 and d['rho'] == pytest.approx(math.exp(-0.05 * r.alpha))
-    assert r.formulation == 'split' and r.blocks['hull_vertices'] == 2
-    assert r.certified_region['kind'] == 'interval'
+    assert r.formulation == 'split' and r.blocks.hull_vertices == 2
+    assert r.certified_region.kind == 'interval'
 
 
 def test_the_breakdown_figure(f16, tmp_path):
@@ -321,9 +321,9 @@ def test_the_lower_bound_design_of_the_anchor(f16):
     # At T = 0.4 s and order 5 its K happens to be EMS-stabilising, and stable on the grid.
     lb = synthesize(f16, 'pc_lower_bound', order=5, sample_time=0.4)
     v = lb.verification
-    assert lb.ok and v['ems_stabilising'] and v['robustly_stable']
-    assert lb.rho == pytest.approx(v['theorem1_rho']) and lb.rho < 1
-    assert v['lower_bound_trace_p'] > 0 and lb.trace_y is None
+    assert lb.ok and v.ems_stabilising and v.robustly_stable
+    assert lb.rho == pytest.approx(v.theorem1_rho) and lb.rho < 1
+    assert v.lower_bound_trace_p > 0 and lb.trace_y is None
     with pytest.raises(DesignError, match=r'^method pc_lower_bound is a discrete-time design'):
         synthesize(f16, 'pc_lower_bound')
 
@@ -331,8 +331,8 @@ def test_the_lower_bound_design_of_the_anchor(f16):
 def test_discrete_theorem2_and_min_trace_p(f16):
     by_y = pc_dlqr(f16, 0.4, order=3, **FAST)
     by_p = pc_dlqr(f16, 0.4, order=3, objective='trace_p', **FAST)
-    assert by_p.ok and by_p.verification['objective'] == 'trace_p'
-    assert by_p.verification['trace_p'] < by_y.verification['trace_p']
+    assert by_p.ok and by_p.verification.objective == 'trace_p'
+    assert by_p.verification.trace_p < by_y.verification.trace_p
     # Theorem 2: E[xᵀPx] shrinks by exp(-alpha T) a step at least, alpha = 0.1 /s.
     d = pc_dlqr(f16, 0.4, order=3, theorem=2, decay_rate=0.1, **FAST)
     assert d.ok and d.alpha >= 0.1 * (1 - 1e-6)

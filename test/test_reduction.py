@@ -19,9 +19,9 @@ def test_f16_reduced_against_full(f16, method, kw):
     full = synthesize(f16, method, reduce=False, **kw)
     assert red.status == full.status == 'optimal'
     assert red.trace_y == pytest.approx(full.trace_y, rel=1e-7)
-    assert red.blocks['count'] == 2 and red.blocks['hull_vertices'] == 2
-    assert red.blocks['points'] == full.blocks['count'] == full.blocks['points']
-    assert full.blocks['reduced'] is False and red.blocks['reduced'] is True
+    assert red.blocks.count == 2 and red.blocks.hull_vertices == 2
+    assert red.blocks.points == full.blocks.count == full.blocks.points
+    assert full.blocks.reduced is False and red.blocks.reduced is True
 
 
 @pytest.mark.slow  # over 5 s
@@ -30,8 +30,8 @@ def test_f16_mc_2000_reduced_against_full(f16):
     # The full problem has 2000 nearly redundant blocks; cvxopt solves it directly.
     full = synthesize(f16, 'mc', samples=2000, seed=11, reduce=False, solver='cvxopt',
                       verify=False, worst_case_reference=False)
-    assert red.blocks == {**red.blocks, 'points': 2000, 'hull_vertices': 2, 'count': 2}
-    assert full.status == 'optimal' and full.blocks['count'] == 2000
+    assert (red.blocks.points, red.blocks.hull_vertices, red.blocks.count) == (2000, 2, 2)
+    assert full.status == 'optimal' and full.blocks.count == 2000
     assert red.trace_y == pytest.approx(full.trace_y, rel=1e-7)
 
 
@@ -39,10 +39,10 @@ def test_tensor_grid_reduces_to_its_four_corners(f16):
     model = two_parameter_f16(f16)
     red = synthesize(model, 'pc', order=3, truncation='tensor')
     full = synthesize(model, 'pc', order=3, truncation='tensor', reduce=False)
-    assert red.blocks['points'] == 16 and red.blocks['hull_vertices'] == 4
+    assert red.blocks.points == 16 and red.blocks.hull_vertices == 4
     assert red.trace_y == pytest.approx(full.trace_y, rel=1e-7)
     # The box spanned by the extreme Gauss nodes; its mass is the product of intervals.
-    assert red.certified_region['kind'] == 'box' and red.certified_region['mass_method'] == 'exact'
+    assert red.certified_region.kind == 'box' and red.certified_region.mass_method == 'exact'
     lam = references()['f16']['pc_certified_mass']['orders'][3]  # largest 4-point node
     assert red.certified_mass == pytest.approx(lam * lam, rel=1e-12)
 
@@ -53,10 +53,10 @@ def test_mc_in_two_dimensions_reduces_to_the_hull(f16):
     full = synthesize(model, 'mc', samples=300, seed=2, reduce=False, verify=False,
                       worst_case_reference=False)
     idx, _ = hull_vertices(sample_parameters(model, 300, 2))
-    assert red.blocks['hull_vertices'] == idx.size < 30
+    assert red.blocks.hull_vertices == idx.size < 30
     assert red.trace_y == pytest.approx(full.trace_y, rel=1e-7)
-    assert red.certified_region['kind'] == 'hull' and 'sample' in \
-        red.certified_region['mass_method']
+    assert red.certified_region.kind == 'hull' and 'sample' in \
+        red.certified_region.mass_method
     assert 0.9 < red.certified_mass < 1.0
 
 
@@ -65,8 +65,8 @@ def test_mc_in_two_dimensions_reduces_to_the_hull(f16):
 def test_certified_mass_of_pc_is_the_extreme_node(f16, order, lam):
     r = synthesize(f16, 'pc', order=order)
     assert r.certified_mass == pytest.approx(lam, abs=1e-5)
-    assert r.certified_region['kind'] == 'interval'
-    assert r.certified_region['bounds'][0] == pytest.approx([-lam, lam], abs=1e-5)
+    assert r.certified_region.kind == 'interval'
+    assert r.certified_region.bounds[0] == pytest.approx([-lam, lam], abs=1e-5)
 
 
 def test_certified_mass_of_mc_is_the_sample_range(f16):
@@ -88,13 +88,13 @@ def test_scenario_epsilon():
 def test_no_reduction_for_coupled_or_non_affine(f16):
     model = two_parameter_f16(f16)
     r = synthesize(model, 'pc', order=2)  # total degree, d = 2: coupled
-    assert r.formulation == 'coupled' and r.blocks['reduced'] is False
-    assert 'not applicable' in r.blocks['reduction']
+    assert r.formulation == 'coupled' and r.blocks.reduced is False
+    assert 'not applicable' in r.blocks.reduction
     # No set of Δ by a hull argument: the certificate is measured on a seeded sample.
-    assert r.certified_region['kind'] == 'sample' and 0.0 < r.certified_mass <= 1.0
-    assert 'do not commute' in r.certified_region['description']
+    assert r.certified_region.kind == 'sample' and 0.0 < r.certified_mass <= 1.0
+    assert 'do not commute' in r.certified_region.description
     # d and d**2 both present: the Galerkin matrices do not commute either.
     nonaff = flat_model([['-1 + 0.3*d + 0.2*d**2', '1'], ['0', '-2']], [[0.0], [1.0]],
                         np.eye(2), [[1.0]])
     r = synthesize(nonaff, 'pc', order=4)
-    assert r.formulation == 'coupled' and r.blocks['reduced'] is False
+    assert r.formulation == 'coupled' and r.blocks.reduced is False

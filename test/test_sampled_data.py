@@ -373,6 +373,12 @@ def test_node_samples_continuous_gains_at_controller_sample_time(ros, f16_yaml, 
         assert h.logged(Log.ERROR, text), h.lines
         time.sleep(0.3)
         assert len(_wait_runs(log_dir, 3, timeout=0.5)) == 2
+        # A report that does not read (a sample time in words): an error naming the key.
+        h.publish(0.3 * K_F16, {'method': 'pc', 'order': 5, 'sample_time': 'slow'})
+        assert h.logged(Log.ERROR, 'run of pc_synthesis (/pc_synthesis/gain) skipped: its '
+                        'report does not read as a synthesis report: sample_time must be a '
+                        "number or null, got 'slow'"), h.lines
+        assert len(_wait_runs(log_dir, 3, timeout=0.5)) == 2
 
         # A set that would break the rule is refused, naming both; a good one is taken.
         (r,) = h.node.set_parameters([Parameter('controller_sample_time', value=0.015)])

@@ -72,29 +72,29 @@ def test_a_bad_beta_is_refused():
 def test_mc_design_reports_both_bounds(f16):
     r = mc_lqr(f16, samples=200)
     s = r.scenario
-    assert s['beta'] == 1e-6 and s['samples'] == 200 and s['decision_variables'] == 25
-    assert s['a_priori_epsilon'] == r.scenario_epsilon == pytest.approx(0.2593, abs=1e-4)
+    assert s.beta == 1e-6 and s.samples == 200 and s.decision_variables == 25
+    assert s.a_priori_epsilon == r.scenario_epsilon == pytest.approx(0.2593, abs=1e-4)
     # One parameter: the two end samples are the only hull vertices, and both support.
-    assert r.blocks['hull_vertices'] == 2
-    assert (s['support_constraints'], s['support_candidates'], s['support_count_exact']) == \
+    assert r.blocks.hull_vertices == 2
+    assert (s.support_constraints, s.support_candidates, s.support_count_exact) == \
         (2, 2, True)
-    assert s['a_posteriori_epsilon'] == pytest.approx(
+    assert s.a_posteriori_epsilon == pytest.approx(
         wait_and_judge_epsilon(2, 25, 200, 1e-6), rel=1e-12)
 
 
 def test_support_constraints_of_a_two_parameter_design(f16):
     r = mc_lqr(two_parameter_f16(f16), samples=80, seed=3)
     s = r.scenario
-    assert 1 <= s['support_constraints'] <= s['support_candidates'] <= r.blocks['hull_vertices']
-    assert s['support_count_exact']
-    assert s['a_posteriori_epsilon'] < s['a_priori_epsilon']
+    assert 1 <= s.support_constraints <= s.support_candidates <= r.blocks.hull_vertices
+    assert s.support_count_exact
+    assert s.a_posteriori_epsilon < s.a_priori_epsilon
 
 
 def test_the_count_can_be_skipped(f16):
     r = mc_lqr(f16, samples=200, scenario_support=False)
-    assert r.scenario['support_constraints'] is None
-    assert r.scenario['a_posteriori'] == 'not computed: scenario_support is false'
-    assert np.isfinite(r.scenario['a_priori_epsilon'])
+    assert r.scenario.support_constraints is None
+    assert r.scenario.a_posteriori == 'not computed: scenario_support is false'
+    assert np.isfinite(r.scenario.a_priori_epsilon)
 
 
 @pytest.mark.parametrize('support', [None, 0, 2, 10])

@@ -133,11 +133,11 @@ def test_monte_carlo_lmi_against_an_independent_cvxpy_formulation(rng):
 def test_order_20_gain_is_robustly_stable(f16):
     r = synthesize(f16, 'pc', order=20)
     v = r.verification
-    assert v['robustly_stable'] and v['verification_set'].startswith('grid of 2001 points')
-    assert v['max_real_eig'] == pytest.approx(
+    assert v.robustly_stable and v.verification_set.startswith('grid of 2001 points')
+    assert v.max_real_eig == pytest.approx(
         references()['f16']['order20_max_real_eig']['value'], abs=2e-4)
-    assert np.isfinite(v['expected_cost']) and v['expected_cost'] > 0
-    assert v['lmi_residual'] <= 1e-7
+    assert np.isfinite(v.expected_cost) and v.expected_cost > 0
+    assert v.lmi_residual <= 1e-7
 
 
 def test_monte_carlo_trend_and_reproducibility(f16):
@@ -168,7 +168,7 @@ def test_theorem1_certifies_the_order_20_gain(f16):
     a = analyze(f16, K, 'pc', order=20)
     assert a.status == 'optimal' and a.alpha > 0
     # alpha cannot beat the slowest closed-loop mode at a block: alpha <= -2 max Re λ.
-    assert a.alpha <= a.verification['alpha_upper_bound'] * (1 + 1e-9)
+    assert a.alpha <= a.verification.alpha_upper_bound * (1 + 1e-9)
     for d in (-1.0, 0.0, 1.0):  # the certificate holds on the hull of the nodes
         A, B = f16.matrices(np.array([[d * 0.99375]]))
         Acl = A[0] + B[0] @ K
@@ -180,7 +180,7 @@ def test_theorem2_meets_the_decay_rate(f16):
     r = synthesize(f16, 'pc', order=5, theorem=2, decay_rate=0.5)
     assert r.status == 'optimal' and r.alpha >= 0.5 * (1 - 1e-6)
     # E[x^T P x] decaying at alpha needs every closed-loop mode at Re <= -alpha / 2.
-    assert r.verification['max_real_eig'] <= -0.25 + 1e-6
+    assert r.verification.max_real_eig <= -0.25 + 1e-6
 
 
 def test_theorem2_maximises_the_decay_rate(f16):

@@ -16,13 +16,13 @@ def test_f16_worst_case_reference(f16):
     assert r.status == 'optimal' and r.solver == 'clarabel'
     assert r.trace_y == pytest.approx(WC['trace_y'], rel=1e-6)
     assert r.p_norm == pytest.approx(WC['p_norm'], rel=1e-3)
-    assert r.blocks['count'] == 2 and r.blocks['points'] == 2
+    assert r.blocks.count == 2 and r.blocks.points == 2
     # The LMI holds on a dense grid of the whole support [-1, 1].
     v = r.verification
-    assert v['verification_set'].startswith('grid of 2001 points on [-1, 1]')
-    assert v['lmi_max_eig_on_set'] <= 1e-7 and v['lmi_holds_fraction'] == 1.0
-    assert v['max_real_eig'] == pytest.approx(WC['max_real_eig'], abs=2e-5)
-    assert r.certified_region['kind'] == 'box' and r.certified_mass == 1.0
+    assert v.verification_set.startswith('grid of 2001 points on [-1, 1]')
+    assert v.lmi_max_eig_on_set <= 1e-7 and v.lmi_holds_fraction == 1.0
+    assert v.max_real_eig == pytest.approx(WC['max_real_eig'], abs=2e-5)
+    assert r.certified_region.kind == 'box' and r.certified_mass == 1.0
     assert r.worst_case_gap is None  # it is the reference
 
 
@@ -54,11 +54,11 @@ def test_unbounded_density_is_refused_by_name(f16):
 def test_non_affine_worst_case_is_a_grid_not_a_proof():
     model = flat_model([['0.5*d**2 - 1', '1'], ['0', '-2']], [[0.0], [1.0]], np.eye(2), [[1.0]])
     r = synthesize(model, 'worst_case')
-    assert r.status == 'optimal' and r.blocks['points'] == 401
+    assert r.status == 'optimal' and r.blocks.points == 401
     assert 'grid' in r.reason and 'not proven' in r.reason
     # What the grid design certifies is measured on a seeded sample of plants.
-    assert r.certified_region['kind'] == 'sample' and 'not affine' in \
-        r.certified_region['description']
+    assert r.certified_region.kind == 'sample' and 'not affine' in \
+        r.certified_region.description
 
 
 def test_truncated_normal_gives_a_converging_pc_design(f16):

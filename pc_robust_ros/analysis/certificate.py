@@ -22,6 +22,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pc_robust_ros.core.result import SynthesisResult
+from pc_robust_ros.core.result_parts import CertifiedRegion
+
 from .metrics import plant_decay_rates
 from .run_data import RunData
 
@@ -39,13 +42,12 @@ CERTIFICATE_RTOL = 1e-6
 BOUND_RTOL = 1e-9
 
 
-def _in_region(region: Mapping[str, Any], deltas: FloatArray) -> BoolArray | None:
-    kind = region.get('kind')
-    if kind == 'support':
+def _in_region(region: CertifiedRegion, deltas: FloatArray) -> BoolArray | None:
+    if region.kind == 'support':
         return np.ones(deltas.shape[0], dtype=bool)
-    if kind == 'nodes':
+    if region.kind == 'nodes':
         return np.zeros(deltas.shape[0], dtype=bool)
-    bounds = region.get('bounds')
+    bounds = region.bounds
     if bounds is None:
         return None  # a hull in coefficient space: decided by the decay check instead
     b = np.array(bounds, dtype=float)
@@ -55,33 +57,32 @@ def _in_region(region: Mapping[str, Any], deltas: FloatArray) -> BoolArray | Non
     return np.all((deltas >= b[:, 0] - tol) & (deltas <= b[:, 1] + tol), axis=1)
 
 
-def _region_text(region: Mapping[str, Any]) -> str:
-    text = str(region.get('description') or region.get('kind') or 'an unnamed set')
-    bounds = region.get('bounds')
+def _region_text(region: CertifiedRegion) -> str:
+    text = str(region.description or region.kind or 'an unnamed set')
+    bounds = region.bounds
     if bounds:
         text += ' ' + ' x '.join(f'[{lo:.4g}, {hi:.4g}]' for lo, hi in bounds)
     return text
 
 
-def check_certificate(data: RunData, rep: Mapping[str, Any], t: FloatArray | None,
-                 ms: FloatArray | None, warnings: list[str]
-                 ) -> tuple[dict[str, Any] | None, FloatArray | None, BoolArray | None,
-                            BoolArray | None]:
+def check_certificate(data: RunData, rep: SynthesisResult, t: FloatArray | None,
+                      ms: FloatArray | None, warnings: list[str]
+                      ) -> tuple[dict[str, Any] | None, FloatArray | None, BoolArray | None,
+                                 BoolArray | None]:
     """Return the certificate's figures, its bound on E‖x‖², and the plants it covers.
 
     Seed paper, Section 2: ``E[V] ≤ E[V0] e^(−αt)`` with ``V = xᵀPx`` and
     ``λ_min(P)‖x‖² ≤ V ≤ λ_max(P)‖x‖²`` give ``E‖x‖² ≤ κ(P) E‖x0‖² e^(−αt)``.
+    ``rep`` is the result of the report logged with the run, with P and α.
     """
     model, K, D, X0, X = data.model, data.K, data.deltas, data.x0, data.x
     T = data.sample_time
-    alpha = float(rep['alpha'])
-    region = rep.get('certified_region')
-    region = dict(region) if isinstance(region, Mapping) else {}
-    mass = rep.get('certified_mass')
+    alpha = float(rep.alpha)  # type: ignore[arg-type]
+    region = rep.certified_region
+    mass = rep.certified_mass
     cert: dict[str, Any] = {'alpha': alpha, 'certified_region': region or None,
-                            'certified_mass': float(mass) if isinstance(mass, (int, float))
-                            else None}
-    P = np.array(rep['P'], dtype=float)
+                            'certified_mass': None if mass is None else float(mass)}
+    P = np.asarray(rep.P, dtype=float)
     square = P.ndim == 2 and P.shape[0] == P.shape[1] and np.all(np.isfinite(P))
     w = np.linalg.eigvalsh(0.5 * (P + P.T)) if square else np.array([-1.0])
     if w[0] <= 0 or (model is not None and P.shape != (model.n, model.n)):
@@ -139,12 +140,12 @@ def _sample_instants(t: FloatArray, dt: float | None, T: float) -> Any:
     return steps % max(1, round(T / dt)) == 0
 
 
-def _certificate_statement(cert: Mapping[str, Any], region: Mapping[str, Any],
+def _certificate_statement(cert: Mapping[str, Any], region: CertifiedRegion,
                            S: int | None) -> str:
     head = f'The certificate (P, α = {cert["alpha"]:.4g}, κ(P) = {cert["kappa"]:.3g}) '
-    if region.get('kind') == 'sample':
+    if region.kind == 'sample':
         # No set of Δ is named: the certificate was measured on a seeded sample of plants.
-        parts = [head + f'holds on a seeded sample of plants ({region.get("description")})']
+        parts = [head + f'holds on a seeded sample of plants ({region.description})']
         if cert.get('certified_mass') is not None:
             parts[0] += f': on a fraction {cert["certified_mass"]:.4g} of them'
     else:

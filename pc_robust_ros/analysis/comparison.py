@@ -48,8 +48,22 @@ from numpy.typing import NDArray
 
 from pc_robust_ros.core.cost import cost_integral
 from pc_robust_ros.core.errors import PcRobustError
-from pc_robust_ros.core.result import design_name, to_jsonable
+from pc_robust_ros.core.names import Formulation, Method, Status
+from pc_robust_ros.core.record import (
+    Record,
+    boolean,
+    choice_of,
+    integer,
+    key,
+    number,
+    record_of,
+    text,
+    to_jsonable,
+)
+from pc_robust_ros.core.result import design_name
+from pc_robust_ros.core.result_parts import CertifiedRegion
 from pc_robust_ros.params import SIM_SETTINGS
+from pc_robust_ros.runs.report import SynthesisReport
 from pc_robust_ros.runs.simulation import controller_label
 
 from .certificate import check_certificate
@@ -65,8 +79,8 @@ from .metrics import (
 )
 from .run_data import CompareError, RunData, read_run
 
-__all__ = ['DesignResult', 'Comparison', 'analyze_run', 'compare', 'design_label',
-           'synthesis_summary']
+__all__ = ['DesignResult', 'Comparison', 'SynthesisFigures', 'analyze_run', 'compare',
+           'design_label']
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -80,10 +94,10 @@ DEFAULT_DIVERGENCE = next(s.default for s in SIM_SETTINGS if s.name == 'divergen
 MEAN_SQUARE_RTOL = 1e-9
 
 
-def design_label(info: Mapping[str, Any], report: Mapping[str, Any] | None,
+def design_label(info: Mapping[str, Any], report: SynthesisReport | None,
                  fallback: str = 'design') -> str:
     """Return a design's display name: from the report, else ``run_info['design']``."""
-    name = design_name(report)
+    name = design_name(None if report is None else report.result)
     if name is not None:
         return name
     design = info.get('design')
@@ -137,36 +151,81 @@ class DesignResult:
         return tuple(self.summary['warnings'])
 
 
-def synthesis_summary(report: Mapping[str, Any] | None) -> dict[str, Any] | None:
-    """Return the synthesis figures of a report (method, tr Y, ‖P‖, ...), or None."""
-    if not report:
-        return None
-    blocks = report.get('blocks')
-    blocks = blocks if isinstance(blocks, Mapping) else {}
-    ver = report.get('verification')
-    ver = ver if isinstance(ver, Mapping) else {}
-    return {
-        'method': report.get('method'), 'order': report.get('order'),
-        'samples': report.get('samples'), 'seed': report.get('seed'),
-        'status': report.get('status'), 'solver': report.get('solver'),
-        'formulation': report.get('formulation'),
-        'trace_y': report.get('trace_y'), 'p_norm': report.get('p_norm'),
-        'alpha': report.get('alpha'), 'solve_time_s': report.get('solve_time_s'),
-        'wall_time_s': report.get('wall_time_s'), 'n_variables': report.get('n_variables'),
-        'lmi_size': blocks.get('lmi_size'), 'block_count': blocks.get('count'),
-        'points': blocks.get('points'), 'hull_vertices': blocks.get('hull_vertices'),
-        'certified_mass': report.get('certified_mass'),
-        'certified_region': report.get('certified_region'),
-        'scenario_epsilon': report.get('scenario_epsilon'),
-        'worst_case_gap': report.get('worst_case_gap'),
-        'expected_cost': ver.get('expected_cost'),
-        'expected_cost_method': ver.get('expected_cost_method'),
-        'robustly_stable': ver.get('robustly_stable'),
-        'verified_max_real_eig': ver.get('max_real_eig'),
-        'verification_set': ver.get('verification_set'),
-        'node': report.get('node'), 'model_hash': report.get('model_hash'),
-        'sample_time': report.get('sample_time'), 'rho': report.get('rho'),
-    }
+@dataclass(frozen=True, kw_only=True)
+class SynthesisFigures(Record):
+    """The synthesis figures of a run's report: one row of the Synthesis table.
+
+    The one flattening of a report into figures: ``compare.json`` writes it as a
+    design's ``synthesis``, the tables and plots read its attributes.
+
+    Attributes
+    ----------
+    method, order, samples, seed, status, solver, formulation
+        How the design was posed and solved.
+    trace_y, p_norm, alpha, solve_time_s, wall_time_s, n_variables
+        Its figures (``wall_time_s``: the node's).
+    lmi_size, block_count, points, hull_vertices
+        The LMI: rows as the paper writes it, blocks, points before and after reduction.
+    certified_mass, certified_region, scenario_epsilon, worst_case_gap
+        What it certifies.
+    expected_cost, expected_cost_method, robustly_stable, verified_max_real_eig,
+    verification_set
+        Its verification.
+    node, model_hash, sample_time, rho
+        Where it came from, and for a discrete-time design its period and decay factor.
+    """
+
+    method: Method | None = key(choice_of(Method))
+    order: int | None = key(integer)
+    samples: int | None = key(integer)
+    seed: int | None = key(integer)
+    status: Status | None = key(choice_of(Status))
+    solver: str | None = key(text)
+    formulation: Formulation | None = key(choice_of(Formulation))
+    trace_y: float | None = key(number)
+    p_norm: float | None = key(number)
+    alpha: float | None = key(number)
+    solve_time_s: float | None = key(number)
+    wall_time_s: float | None = key(number)
+    n_variables: int | None = key(integer)
+    lmi_size: int | None = key(integer)
+    block_count: int | None = key(integer)
+    points: int | None = key(integer)
+    hull_vertices: int | None = key(integer)
+    certified_mass: float | None = key(number)
+    certified_region: CertifiedRegion | None = key(record_of(CertifiedRegion))
+    scenario_epsilon: float | None = key(number)
+    worst_case_gap: float | None = key(number)
+    expected_cost: float | None = key(number)
+    expected_cost_method: str | None = key(text)
+    robustly_stable: bool | None = key(boolean)
+    verified_max_real_eig: float | None = key(number)
+    verification_set: str | None = key(text)
+    node: str | None = key(text)
+    model_hash: str | None = key(text)
+    sample_time: float | None = key(number)
+    rho: float | None = key(number)
+
+    @classmethod
+    def of(cls, report: SynthesisReport | None) -> SynthesisFigures | None:
+        """Return the figures of a report, or None when there is no report (or it is empty)."""
+        if not report:
+            return None
+        r = report.result
+        b, v = r.blocks, r.verification
+        return cls(
+            method=r.method, order=r.order, samples=r.samples, seed=r.seed, status=r.status,
+            solver=r.solver, formulation=r.formulation, trace_y=r.trace_y, p_norm=r.p_norm,
+            alpha=r.alpha, solve_time_s=r.solve_time_s, wall_time_s=report.wall_time_s,
+            n_variables=r.n_variables, lmi_size=b.lmi_size, block_count=b.count,
+            points=b.points, hull_vertices=b.hull_vertices, certified_mass=r.certified_mass,
+            certified_region=r.certified_region if 'certified_region' in r.written_keys()
+            else None,
+            scenario_epsilon=r.scenario_epsilon, worst_case_gap=r.worst_case_gap,
+            expected_cost=v.expected_cost, expected_cost_method=v.expected_cost_method,
+            robustly_stable=v.robustly_stable, verified_max_real_eig=v.max_real_eig,
+            verification_set=v.verification_set, node=report.node,
+            model_hash=report.model_hash, sample_time=r.sample_time, rho=r.rho)
 
 
 def analyze_run(data: RunData, *, tail: float = DEFAULT_TAIL, label: str | None = None
@@ -187,41 +246,71 @@ def analyze_run(data: RunData, *, tail: float = DEFAULT_TAIL, label: str | None 
     DesignResult
     """
     warnings = list(data.warnings)
-    model, K, D, X0, X = data.model, data.K, data.deltas, data.x0, data.x
     label = label or design_label(data.info, data.report, data.path.name)
-    S = data.samples
-    summary: dict[str, Any] = {
+    summary = _run_summary(data, label)
+    mre = _loop_exponents(data, warnings)
+    diverged, div_step = _diverged(data)
+    summary['stability'] = _stability(data.sample_time, mre, diverged, div_step)
+    ms, summary['mean_square'] = _mean_square(data, warnings)
+    cert, bound, in_region, covered = _certificate(data, ms, warnings)
+    summary['certificate'] = cert
+    summary['decay'] = _decay(data.t, ms, tail, cert, mre)
+    synthesis = SynthesisFigures.of(data.report)
+    cost, summary['cost'] = _cost(data, diverged, synthesis, warnings)
+    summary['synthesis'] = synthesis
+    summary['warnings'] = list(dict.fromkeys(warnings))
+    return DesignResult(label, data, data.t, ms, bound, cost, mre, diverged, in_region, covered,
+                        summary)
+
+
+def _run_summary(data: RunData, label: str) -> dict[str, Any]:
+    """Return what the run is: its names, sizes, steps, gain and controller."""
+    return {
         'label': label, 'design': data.info.get('design'), 'run_id': data.info.get('run_id'),
         'path': str(data.path), 'mcap': str(data.mcap_path) if data.mcap_path else None,
-        'node': data.node, 'model_hash': data.model_hash, 'samples': S, 'dt': data.dt,
-        'steps_expected': data.steps, 'steps_read': data.steps_read,
+        'node': data.node, 'model_hash': data.model_hash, 'samples': data.samples,
+        'dt': data.dt, 'steps_expected': data.steps, 'steps_read': data.steps_read,
         'horizon_s': float(data.t[-1]) if data.t is not None and len(data.t) else None,
         'truncated': data.truncated, 'x0_mode': data.info.get('x0_mode'),
         'seed': data.info.get('seed'), 'gain_topic': data.info.get('gain_topic'),
         'report_topic': data.info.get('report_topic'), 'has_report': data.report is not None,
-        'K': K,
+        'K': data.K,
         'controller': {'label': controller_label(data.sample_time),
                        'sample_time': data.sample_time,
                        'design_sample_time': data.design_sample_time,
                        'design': 'discrete' if data.design_sample_time else 'continuous'},
     }
-    T = data.sample_time
 
-    # Stability, from the model, the logged Δ and the gain (Theorem-free ground truth).
-    mre = None
-    if model is not None and K is not None and D is not None:
-        try:
-            mre = loop_exponents(model, K, D, T)
-        except PcRobustError as exc:
-            warnings.append(f'the closed loops cannot be formed: {exc}')
-    diverged = None
-    div_step = None
-    if X is not None:
-        factor = data.info.get('divergence')
-        if isinstance(factor, bool) or not isinstance(factor, (int, float)) or factor <= 1:
-            factor = DEFAULT_DIVERGENCE
-        diverged, div_step = diverged_plants(X, X0, float(factor))
-    summary['stability'] = {
+
+def _loop_exponents(data: RunData, warnings: list[str]) -> FloatArray | None:
+    """Return each plant's loop exponent, from the model, the logged Δ and the gain.
+
+    Theorem-free ground truth: ``max Re eig(A(Δ_s) + B(Δ_s) K)``, or for a sampled
+    run ``ln ρ(Φ_T + Γ_T K) / T``.
+    """
+    if data.model is None or data.K is None or data.deltas is None:
+        return None
+    try:
+        return loop_exponents(data.model, data.K, data.deltas, data.sample_time)
+    except PcRobustError as exc:
+        warnings.append(f'the closed loops cannot be formed: {exc}')
+        return None
+
+
+def _diverged(data: RunData) -> tuple[BoolArray | None, Any]:
+    """Return which plants diverged in the simulation, and the step each did (-1: never)."""
+    if data.x is None:
+        return None, None
+    factor = data.info.get('divergence')
+    if isinstance(factor, bool) or not isinstance(factor, (int, float)) or factor <= 1:
+        factor = DEFAULT_DIVERGENCE
+    return diverged_plants(data.x, data.x0, float(factor))
+
+
+def _stability(T: float, mre: FloatArray | None, diverged: BoolArray | None, div_step: Any
+               ) -> dict[str, Any]:
+    """Return the stable and diverged fractions and the spread of the loop exponents."""
+    return {
         'stable_fraction': float(np.mean(mre < 0)) if mre is not None else None,
         'stable_count': int(np.sum(mre < 0)) if mre is not None else None,
         'diverged_fraction': float(diverged.mean()) if diverged is not None else None,
@@ -237,93 +326,99 @@ def analyze_run(data: RunData, *, tail: float = DEFAULT_TAIL, label: str | None 
                    f'T = {T:g} s') + ', from the model record, the logged Δ draws and the gain',
     }
 
-    # E‖x‖² over time, against the simulator's own mean_square topic.
-    ms = None
-    t = data.t
-    if X is not None:
-        ms = np.einsum('tsi,tsi->t', X, X) / X.shape[1]
-        logged = data.logged_mean_square
-        diff = None
-        if logged is not None:
-            own = ms[1:] if X0 is not None else ms
-            k = min(len(own), len(logged))
-            if k:
-                diff = float(np.max(np.abs(own[:k] - logged[:k])
-                                    / np.maximum(np.abs(logged[:k]), 1e-300)))
-                if diff > MEAN_SQUARE_RTOL:
-                    warnings.append(f'E‖x‖² from the states differs from the logged '
-                                    f'mean_square by {diff:.3g} (relative)')
-        summary['mean_square'] = {
-            't': t, 'value': ms, 'initial': float(ms[0]) if X0 is not None else None,
-            'final': float(ms[-1]), 'logged_max_rel_diff': diff,
-            'logged_count': None if logged is None else len(logged)}
-    else:
-        summary['mean_square'] = None
 
-    # The certificate: bound κ(P) E‖x0‖² e^(−αt) and the plants it covers.
-    bound = in_region = covered = cert = None
-    rep = data.report
-    if rep is not None and rep.get('P') is not None and rep.get('alpha') is not None:
-        try:
-            cert, bound, in_region, covered = check_certificate(data, rep, t, ms, warnings)
-        except (ValueError, TypeError, KeyError, np.linalg.LinAlgError) as exc:
-            warnings.append(f'the report\'s certificate is malformed ({exc}): no bound')
-    elif rep is not None:
+def _mean_square(data: RunData, warnings: list[str]
+                 ) -> tuple[FloatArray | None, dict[str, Any] | None]:
+    """Return E‖x‖² over time, checked against the simulator's own mean_square topic."""
+    X, X0 = data.x, data.x0
+    if X is None:
+        return None, None
+    ms = np.einsum('tsi,tsi->t', X, X) / X.shape[1]
+    logged = data.logged_mean_square
+    diff = None
+    if logged is not None:
+        own = ms[1:] if X0 is not None else ms
+        k = min(len(own), len(logged))
+        if k:
+            diff = float(np.max(np.abs(own[:k] - logged[:k])
+                                / np.maximum(np.abs(logged[:k]), 1e-300)))
+            if diff > MEAN_SQUARE_RTOL:
+                warnings.append(f'E‖x‖² from the states differs from the logged '
+                                f'mean_square by {diff:.3g} (relative)')
+    return ms, {'t': data.t, 'value': ms, 'initial': float(ms[0]) if X0 is not None else None,
+                'final': float(ms[-1]), 'logged_max_rel_diff': diff,
+                'logged_count': None if logged is None else len(logged)}
+
+
+def _certificate(data: RunData, ms: FloatArray | None, warnings: list[str]
+                 ) -> tuple[dict[str, Any] | None, FloatArray | None, BoolArray | None,
+                            BoolArray | None]:
+    """Return the certificate's figures, its bound κ(P) E‖x0‖² e^(−αt), and the plants it covers."""
+    report = data.report
+    if report is None:
+        return None, None, None, None
+    if report.result.P is None or report.result.alpha is None:
         warnings.append('the report holds no P and α (the synthesis failed?): no bound')
-    summary['certificate'] = cert
+        return None, None, None, None
+    try:
+        return check_certificate(data, report.result, data.t, ms, warnings)
+    except (ValueError, TypeError, KeyError, np.linalg.LinAlgError) as exc:
+        warnings.append(f'the report\'s certificate is malformed ({exc}): no bound')
+        return None, None, None, None
 
-    # The fitted decay rate of E‖x‖² against α.
-    fit = None
-    if ms is not None and t is not None:
-        fit = fit_decay_rate(t, ms, tail)
-        if cert is not None and fit['rate'] is not None:
-            fit['certified_alpha'] = cert['alpha']
-            fit['exceeds_alpha'] = bool(fit['rate'] >= cert['alpha'])
-        if mre is not None:
-            # As t -> infinity the mean is dominated by the slowest plant: rate 2 |max Re λ|.
-            fit['slowest_plant_rate'] = float(-2 * mre.max())
-    summary['decay'] = fit
 
-    summary_synthesis = synthesis_summary(rep)
+def _decay(t: FloatArray | None, ms: FloatArray | None, tail: float,
+           cert: Mapping[str, Any] | None, mre: FloatArray | None) -> dict[str, Any] | None:
+    """Return the decay rate of E‖x‖² fitted on the tail, against the certified α."""
+    if ms is None or t is None:
+        return None
+    fit = fit_decay_rate(t, ms, tail)
+    if cert is not None and fit['rate'] is not None:
+        fit['certified_alpha'] = cert['alpha']
+        fit['exceeds_alpha'] = bool(fit['rate'] >= cert['alpha'])
+    if mre is not None:
+        # As t -> infinity the mean is dominated by the slowest plant: rate 2 |max Re λ|.
+        fit['slowest_plant_rate'] = float(-2 * mre.max())
+    return fit
 
-    # Cost over the logged horizon, and the infinite-horizon references.
+
+def _cost(data: RunData, diverged: BoolArray | None, synthesis: SynthesisFigures | None,
+          warnings: list[str]) -> tuple[FloatArray | None, dict[str, Any] | None]:
+    """Return each plant's cost over the logged horizon, and its summary and references."""
+    model, K, D, X0, X, t, T = (data.model, data.K, data.deltas, data.x0, data.x, data.t,
+                                data.sample_time)
     cost = None
-    cost_summary: dict[str, Any] | None = None
     if X is not None and model is not None and len(t) > 1 and X.shape[2] == model.n:
         if data.u is not None and data.u.shape[2] == model.m:
             cost = cost_integral(t, X, data.u, model.Q, model.R, diverged=diverged,
                                  held=T > 0)
         else:
             warnings.append('the inputs do not match the model: no cost')
-    if cost is not None:
-        cost_summary = {'horizon_s': float(t[-1]), 'from_t0': X0 is not None,
-                        **stats(cost), 'per_plant': cost}
-        if X0 is None:
-            warnings.append('initial states missing: the cost integral starts at k = 1')
-        if model is not None and K is not None and D is not None and X0 is not None:
-            try:
-                lyap = (sampled_lyapunov_costs(model, K, D, X0, T) if T else
-                        lyapunov_costs(model, K, D, X0))
-            except (PcRobustError, np.linalg.LinAlgError) as exc:
-                warnings.append(f'no infinite-horizon cost: {exc}')
-            else:
-                cost_summary['lyapunov_mean'] = float(lyap.mean()) if np.isfinite(
-                    lyap).all() else math.inf
-                cost_summary['lyapunov_per_plant'] = lyap
-        cost_summary['expected_cost_report'] = (summary_synthesis or {}).get('expected_cost')
-        cost_summary['note'] = (
-            'cost: trapezoid rule over the logged steps'
-            + ('; the held input\'s part exact (left rectangles)' if T else '')
-            + '; lyapunov_mean: the mean of x0ᵀP_Δx0 '
-            'over the same plants (the infinite-horizon cost'
-            + (f' of the loop sampled at T = {T:g} s, input held' if T else '') + '); '
-            'expected_cost_report: E[tr P_Δ(K)] of the report, equal to E[x0ᵀP_Δx0] when '
-            'E[x0x0ᵀ] = I')
-    summary['cost'] = cost_summary
-    summary['synthesis'] = summary_synthesis
-    summary['warnings'] = list(dict.fromkeys(warnings))
-    return DesignResult(label, data, t, ms, bound, cost, mre, diverged, in_region, covered,
-                        summary)
+    if cost is None:
+        return None, None
+    out: dict[str, Any] = {'horizon_s': float(t[-1]), 'from_t0': X0 is not None,
+                           **stats(cost), 'per_plant': cost}
+    if X0 is None:
+        warnings.append('initial states missing: the cost integral starts at k = 1')
+    if model is not None and K is not None and D is not None and X0 is not None:
+        try:
+            lyap = (sampled_lyapunov_costs(model, K, D, X0, T) if T else
+                    lyapunov_costs(model, K, D, X0))
+        except (PcRobustError, np.linalg.LinAlgError) as exc:
+            warnings.append(f'no infinite-horizon cost: {exc}')
+        else:
+            out['lyapunov_mean'] = float(lyap.mean()) if np.isfinite(lyap).all() else math.inf
+            out['lyapunov_per_plant'] = lyap
+    out['expected_cost_report'] = None if synthesis is None else synthesis.expected_cost
+    out['note'] = (
+        'cost: trapezoid rule over the logged steps'
+        + ('; the held input\'s part exact (left rectangles)' if T else '')
+        + '; lyapunov_mean: the mean of x0ᵀP_Δx0 '
+        'over the same plants (the infinite-horizon cost'
+        + (f' of the loop sampled at T = {T:g} s, input held' if T else '') + '); '
+        'expected_cost_report: E[tr P_Δ(K)] of the report, equal to E[x0ᵀP_Δx0] when '
+        'E[x0x0ᵀ] = I')
+    return cost, out
 
 
 @dataclass(frozen=True)

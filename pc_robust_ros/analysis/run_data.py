@@ -24,10 +24,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pc_robust_ros.core.errors import PcRobustError
+from pc_robust_ros.core.errors import PcRobustError, ResultError
 from pc_robust_ros.core.model import UncertainModel
 from pc_robust_ros.params import ConfigError, model_from_parameters
 from pc_robust_ros.runs import RunLogError, RunReader
+from pc_robust_ros.runs.report import SynthesisReport
 from pc_robust_ros.runs.schema import (
     FLOAT64,
     FLOAT64_MULTIARRAY,
@@ -64,7 +65,7 @@ class RunData:
     info
         The run's ``run_info`` JSON (or the ``run`` metadata record when it is lost).
     report
-        The synthesis report logged with the gain, when there is one.
+        The synthesis report logged with the gain, when there is one (read once).
     model
         The model rebuilt from the ``model`` metadata record.
     model_hash
@@ -101,7 +102,7 @@ class RunData:
     mcap_path: Path | None
     node: str | None
     info: dict[str, Any]
-    report: dict[str, Any] | None
+    report: SynthesisReport | None
     model: UncertainModel | None
     model_hash: str | None
     K: FloatArray | None
@@ -240,21 +241,49 @@ def read_run(path: str | os.PathLike[str]) -> RunData:
 
 
 def _extract(p: Path, reader: RunReader, warnings: list[str]) -> RunData:
+    """Read every part of a run, in order; what is missing or odd is added to ``warnings``."""
+    warnings.extend(_reader_notes(reader))
+    node = _find_node(reader.topics)
+    run_record = reader.metadata.get('run', {})
+    if node is None and not run_record:
+        raise CompareError(f'not a run: {p} holds no simulator topics (<node>/run_info, '
+                           f'<node>/states) and no run record')
+    info = _run_info(reader, node, run_record, warnings)
+    model, model_hash = _model(reader, info, warnings)
+    K, report = _gain_and_report(reader, info, model, warnings)
+    deltas, x0 = _draws(reader, node, model, warnings)
+    dt = info.get('dt')
+    dt = float(dt) if isinstance(dt, (int, float)) and dt > 0 else None
+    sample_time, design_sample_time = _sample_times(info, report, warnings)
+    steps = info.get('steps') if isinstance(info.get('steps'), int) else None
+    traj = _Trajectories(None, None, None, None, x0, False)
+    if node is not None:
+        traj = _states(reader, node, dt, steps, sample_time, x0, K, model, warnings)
+    if reader.reindexed is not None and not traj.cut:
+        warnings.append(_reindexed(reader))
+    return RunData(p, reader.path, node, info, report, model, model_hash, K, deltas, traj.x0,
+                   dt, steps, traj.t, traj.x, traj.u, traj.mean_square,
+                   bool(reader.truncated or traj.cut), tuple(dict.fromkeys(warnings)),
+                   sample_time, design_sample_time)
+
+
+def _reader_notes(reader: RunReader) -> list[str]:
+    """Return what the reader noticed, as warnings (a reindexing is said with the steps)."""
+    out = []
     for note in reader.notes:
         text = note.text
         if note.kind == 'bag_metadata' and text.startswith(METADATA_FILE + ' lists'):
             # The rosbag2 summary is written at the end of a run: a cut-off file holds less.
             text = (f'{METADATA_FILE} lists other topics or message counts than the file holds'
                     + (' (it was written before the file was cut)' if reader.truncated else ''))
-        if note.kind != 'reindexed':  # said below, with the steps the run kept
-            warnings.append(text)
-    cut = False
-    node = _find_node(reader.topics)
-    run_record = reader.metadata.get('run', {})
-    if node is None and not run_record:
-        raise CompareError(f'not a run: {p} holds no simulator topics (<node>/run_info, '
-                           f'<node>/states) and no run record')
+        if note.kind != 'reindexed':  # said with the steps the run kept
+            out.append(text)
+    return out
 
+
+def _run_info(reader: RunReader, node: str | None, run_record: Mapping[str, str],
+              warnings: list[str]) -> dict[str, Any]:
+    """Return the run's ``run_info`` JSON, or its ``run`` metadata record when it is lost."""
     info: dict[str, Any] = {}
     s = _series(reader, f'{node}/run_info', None, warnings) if node else None
     if s is not None:
@@ -268,14 +297,48 @@ def _extract(p: Path, reader: RunReader, warnings: list[str]) -> RunData:
         warnings.append('run_info is missing; using the run metadata record')
     if node is None:
         warnings.append('no simulator topics in the file: the run holds no trajectories')
+    return info
 
+
+def _model(reader: RunReader, info: Mapping[str, Any], warnings: list[str]
+           ) -> tuple[UncertainModel | None, str | None]:
+    """Return the model of the run's metadata and its hash, checked against run_info's."""
     model, model_hash = _model_from_metadata(reader.metadata.get('model', {}), warnings)
     if info.get('model_hash') and model_hash and info['model_hash'] != model_hash:
         warnings.append(f'run_info names model {info["model_hash"]}, the model record '
                         f'{model_hash}')
-    model_hash = model_hash or info.get('model_hash')
+    return model, model_hash or info.get('model_hash')
 
-    # The gain and the report: on the topics run_info names.
+
+def _report(reader: RunReader, info: Mapping[str, Any], warnings: list[str]
+            ) -> SynthesisReport | None:
+    """Return the synthesis report logged on the topic run_info names, read once."""
+    gain_topic = info.get('gain_topic')
+    rtopic = info.get('report_topic') or (
+        report_topic(gain_topic) if isinstance(gain_topic, str) else None)
+    report = None
+    if isinstance(rtopic, str):
+        r = _series(reader, rtopic, None, warnings)
+        if r is not None:
+            parsed = _json_or_text(r.values[-1])
+            if not isinstance(parsed, dict):
+                warnings.append(f'{rtopic} is not a JSON object')
+            else:
+                try:
+                    report = SynthesisReport.from_dict(parsed)
+                except ResultError as exc:
+                    warnings.append(f'{rtopic} is not a synthesis report ({exc}): it is left '
+                                    'out')
+    if info.get('has_report') and report is None:
+        warnings.append('run_info says a synthesis report was logged, but it is not in the '
+                        'file')
+    return report
+
+
+def _gain_and_report(reader: RunReader, info: Mapping[str, Any],
+                     model: UncertainModel | None, warnings: list[str]
+                     ) -> tuple[FloatArray | None, SynthesisReport | None]:
+    """Return the gain simulated (the gain topic, else run_info, else the report) and the report."""
     K = None
     gain_topic = info.get('gain_topic')
     if isinstance(gain_topic, str):
@@ -284,35 +347,27 @@ def _extract(p: Path, reader: RunReader, warnings: list[str]) -> RunData:
             K = np.array(g.values[-1], dtype=float)
     if K is None and info.get('gain') is not None:
         K = _matrix(info['gain'], 'run_info gain', warnings)
-    report = None
-    rtopic = info.get('report_topic') or (
-        report_topic(gain_topic) if isinstance(gain_topic, str) else None)
-    if isinstance(rtopic, str):
-        r = _series(reader, rtopic, None, warnings)
-        if r is not None:
-            parsed = _json_or_text(r.values[-1])
-            if isinstance(parsed, dict):
-                report = parsed
-            else:
-                warnings.append(f'{rtopic} is not a JSON object')
-    if info.get('has_report') and report is None:
-        warnings.append('run_info says a synthesis report was logged, but it is not in the '
-                        'file')
-    if K is None and report is not None and report.get('K') is not None:
-        K = _matrix(report['K'], 'report K', warnings)
+    report = _report(reader, info, warnings)
+    reported = None if report is None else report.result.K
+    if K is None and reported is not None:
+        K = _matrix(reported, 'report K', warnings)
         warnings.append('the gain is taken from the report (no gain message)')
     if K is None:
         warnings.append('the run holds no gain: stability and cost cannot be recomputed')
-    elif report is not None and report.get('K') is not None:
-        rk = np.array(report['K'], dtype=float)
-        if rk.shape != K.shape or not np.allclose(rk, K, rtol=1e-12, atol=0.0):
-            warnings.append('the report\'s K differs from the gain simulated: its '
-                            'certificate is not the simulated design\'s')
+    elif reported is not None and (reported.shape != K.shape or not np.allclose(
+            reported, K, rtol=1e-12, atol=0.0)):
+        warnings.append('the report\'s K differs from the gain simulated: its '
+                        'certificate is not the simulated design\'s')
     if model is not None and K is not None and K.shape != (model.m, model.n):
         warnings.append(f'the gain is {K.shape[0]}x{K.shape[1]}, the model needs '
                         f'{model.m}x{model.n}')
         K = None
+    return K, report
 
+
+def _draws(reader: RunReader, node: str | None, model: UncertainModel | None,
+           warnings: list[str]) -> tuple[FloatArray | None, FloatArray | None]:
+    """Return the plants' Δ draws and initial states, when they fit the model and each other."""
     deltas = x0 = None
     if node is not None:
         d = _series(reader, f'{node}/samples', SAMPLE_LABELS, warnings)
@@ -330,40 +385,51 @@ def _extract(p: Path, reader: RunReader, warnings: list[str]) -> RunData:
     if deltas is not None and x0 is not None and deltas.shape[0] != x0.shape[0]:
         warnings.append(f'{deltas.shape[0]} Δ draws but {x0.shape[0]} initial states')
         x0 = None
+    return deltas, x0
 
-    dt = info.get('dt')
-    dt = float(dt) if isinstance(dt, (int, float)) and dt > 0 else None
-    sample_time, design_sample_time = _sample_times(info, report, warnings)
-    steps = info.get('steps') if isinstance(info.get('steps'), int) else None
-    t = X = U = ms_logged = None
-    if node is not None:
-        states = _series(reader, f'{node}/states', STATE_LABELS, warnings)
-        ut = _series(reader, f'{node}/inputs', INPUT_LABELS, warnings)
-        mt = _series(reader, f'{node}/mean_square', None, warnings)
-        if mt is not None and reader.topics[f'{node}/mean_square'].type == FLOAT64:
-            ms_logged = np.asarray(mt.values, dtype=float)
-        if states is None:
-            warnings.append(f'{node}/states holds no messages: no trajectories')
-        elif dt is None:
-            warnings.append('the run does not record dt: no time axis, no trajectories')
-        else:
-            # A cut-off file (reindexed or not) ends anywhere in a step.
-            cut_off = bool(reader.truncated or reader.reindexed)
-            hold = max(1, round(sample_time / dt)) if sample_time else 0
-            X, U, x0 = _trajectories(states.values, None if ut is None else ut.values, x0, K,
-                                     model, node, cut_off, warnings, hold)
-            k = X.shape[0] - (1 if x0 is not None else 0)
-            t = (np.arange(k + 1) if x0 is not None else np.arange(1, k + 1)) * dt
-            if steps is not None and k < steps:
-                cut = True
-                kept = f'{k} of {steps} steps read (t <= {k * dt:g} of {steps * dt:g} s)'
-                warnings.append(f'the run is cut off: {kept}' if reader.reindexed is None
-                                else f'{_reindexed(reader)}; {kept}')
-    if reader.reindexed is not None and not cut:
-        warnings.append(_reindexed(reader))
-    return RunData(p, reader.path, node, info, report, model, model_hash, K, deltas, x0, dt,
-                   steps, t, X, U, ms_logged, bool(reader.truncated or cut),
-                   tuple(dict.fromkeys(warnings)), sample_time, design_sample_time)
+
+@dataclass(frozen=True)
+class _Trajectories:
+    """The states read: times, states, inputs, the logged E‖x‖², x0, and whether cut off."""
+
+    t: FloatArray | None
+    x: FloatArray | None
+    u: FloatArray | None
+    mean_square: FloatArray | None
+    x0: FloatArray | None
+    cut: bool
+
+
+def _states(reader: RunReader, node: str, dt: float | None, steps: int | None,
+            sample_time: float, x0: FloatArray | None, K: FloatArray | None,
+            model: UncertainModel | None, warnings: list[str]) -> _Trajectories:
+    """Return the trajectories from t = 0 (x0) on, and whether the run is cut off."""
+    states = _series(reader, f'{node}/states', STATE_LABELS, warnings)
+    ut = _series(reader, f'{node}/inputs', INPUT_LABELS, warnings)
+    mt = _series(reader, f'{node}/mean_square', None, warnings)
+    ms_logged = None
+    if mt is not None and reader.topics[f'{node}/mean_square'].type == FLOAT64:
+        ms_logged = np.asarray(mt.values, dtype=float)
+    if states is None:
+        warnings.append(f'{node}/states holds no messages: no trajectories')
+        return _Trajectories(None, None, None, ms_logged, x0, False)
+    if dt is None:
+        warnings.append('the run does not record dt: no time axis, no trajectories')
+        return _Trajectories(None, None, None, ms_logged, x0, False)
+    # A cut-off file (reindexed or not) ends anywhere in a step.
+    cut_off = bool(reader.truncated or reader.reindexed)
+    hold = max(1, round(sample_time / dt)) if sample_time else 0
+    X, U, x0 = _trajectories(states.values, None if ut is None else ut.values, x0, K, model,
+                             node, cut_off, warnings, hold)
+    k = X.shape[0] - (1 if x0 is not None else 0)
+    t = (np.arange(k + 1) if x0 is not None else np.arange(1, k + 1)) * dt
+    cut = False
+    if steps is not None and k < steps:
+        cut = True
+        kept = f'{k} of {steps} steps read (t <= {k * dt:g} of {steps * dt:g} s)'
+        warnings.append(f'the run is cut off: {kept}' if reader.reindexed is None
+                        else f'{_reindexed(reader)}; {kept}')
+    return _Trajectories(t, X, U, ms_logged, x0, cut)
 
 
 def _seconds(value: Any) -> float | None:
@@ -373,7 +439,7 @@ def _seconds(value: Any) -> float | None:
     return float(value) if math.isfinite(value) and value >= 0 else None
 
 
-def _sample_times(info: Mapping[str, Any], report: Mapping[str, Any] | None,
+def _sample_times(info: Mapping[str, Any], report: SynthesisReport | None,
                   warnings: list[str]) -> tuple[float, float]:
     """Return the controller sample time the run used and the design's own (0: continuous)."""
     used = 0.0
@@ -386,8 +452,8 @@ def _sample_times(info: Mapping[str, Any], report: Mapping[str, Any] | None,
         else:
             used = value
     design = 0.0
-    if report is not None and report.get('sample_time') is not None:
-        design = _seconds(report['sample_time']) or 0.0
+    if report is not None and report.result.sample_time is not None:
+        design = _seconds(report.result.sample_time) or 0.0
     if design > 0 and not math.isclose(used, design, rel_tol=1e-9):
         ran = f'at T = {used:g} s' if used else 'continuously'
         warnings.append(f'the design is discrete-time (T = {design:g} s) but the run applied '

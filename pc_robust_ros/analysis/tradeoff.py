@@ -62,8 +62,8 @@ def _row(density: str, series: str, objective: Objective, r: Any, **extra: Any
                status=str(r.status), trace_y=r.trace_y,
                trace_p=None if r.P is None else float(np.trace(r.P)),
                solve_time_s=r.solve_time_s)
-    bounds = (r.certified_region or {}).get('bounds')
-    row['bounds'] = None if bounds is None else bounds
+    bounds = r.certified_region.bounds
+    row['bounds'] = None if bounds is None else [list(b) for b in bounds]
     row.update(extra)
     return row
 
@@ -76,7 +76,7 @@ def _mc_wait_and_judge(model: UncertainModel, eps: float, beta: float, objective
         S = samples_for(eps, zeta, beta, support)
         r = synthesize(model, 'mc', samples=S, seed=seed, objective=objective,
                        scenario_beta=beta, verify=False, worst_case_reference=False)
-        found = (r.scenario or {}).get('support_constraints')
+        found = None if r.scenario is None else r.scenario.support_constraints
         if not r.ok or found is None or found <= support:
             return r, S, support if found is None else found
         support = found

@@ -11,6 +11,7 @@ import numpy as np
 
 from pc_robust_ros.core import Method, SynthesisError, SynthesisResult, analyze, design
 from pc_robust_ros.core.errors import DesignError, typed_value_errors
+from pc_robust_ros.core.result_parts import Coverage, Verification
 from pc_robust_ros.params import (
     SYNTHESIS_SETTINGS,
     design_arguments,
@@ -98,9 +99,22 @@ def _fmt_matrix(M: Any, indent: str) -> str:
 
 def print_result(r: SynthesisResult, model: Any, what: str) -> None:
     """Print a result as a short table."""
-    b = r.blocks
-    v = r.verification
     print(what)
+    _print_solution(r, model)
+    if r.verification.lower_bound_trace_p is not None:
+        _print_lower_bound(r.verification)
+    _print_blocks(r)
+    _print_region(r)
+    if r.coverage is not None:
+        _print_coverage(r.coverage, r)
+    _print_scenario(r)
+    _print_worst_case(r, model)
+    _print_verification(r.verification)
+    print(f'  solve         {r.solve_time_s * 1e3:.1f} ms, {r.n_variables} variables')
+
+
+def _print_solution(r: SynthesisResult, model: Any) -> None:
+    """Print the status, the objectives, the decay rate and the gain."""
     print(f'  status        {r.status} ({r.solver})')
     if r.reason:
         print(f'  notes         {r.reason}')
@@ -118,120 +132,137 @@ def print_result(r: SynthesisResult, model: Any, what: str) -> None:
         print(f'  rho           {r.rho:.6g}  (E[x^T P x] shrinks by at least rho^2 a step)')
     if r.K is not None:
         print(f'  K             {_fmt_matrix(r.K, " " * 16)}')
-    if 'lower_bound_trace_p' in v:
-        cert = ('EMS-stabilising (Theorem 1: rho = '
-                f'{v["theorem1_rho"]:.6g})' if v.get('ems_stabilising') else
-                'NOT certified by Theorem 1' if 'ems_stabilising' in v else 'not checked')
-        print(f'  lower bound   tr P̄ = {v["lower_bound_trace_p"]:.6g} (Galerkin Riccati LMI '
-              f'residual {v["riccati_lmi_residual"]:.2g}); the fitted K is {cert}')
-    pts = b.get('points')
-    kept = b.get('hull_vertices')
-    sizes = sorted(set(b.get('sizes', [])))
-    shared = ', '.join(f'{k} {v}' for k, v in b.get('shared', {}).items())
-    line = (f'{b.get("count")} x size {"/".join(map(str, sizes))}'
+
+
+def _print_lower_bound(v: Verification) -> None:
+    """Print the PC lower-bound design's tr P̄ and whether Theorem 1 certifies its gain."""
+    cert = ('EMS-stabilising (Theorem 1: rho = '
+            f'{v.theorem1_rho:.6g})' if v.ems_stabilising else
+            'NOT certified by Theorem 1' if v.ems_stabilising is not None else 'not checked')
+    print(f'  lower bound   tr P̄ = {v.lower_bound_trace_p:.6g} (Galerkin Riccati LMI '
+          f'residual {v.riccati_lmi_residual:.2g}); the fitted K is {cert}')
+
+
+def _print_blocks(r: SynthesisResult) -> None:
+    """Print the LMI's blocks, their reduction and the formulation."""
+    b = r.blocks
+    sizes = sorted(set(b.sizes or ()))
+    shared = ', '.join(f'{k} {v}' for k, v in (b.shared or {}).items())
+    line = (f'{b.count} x size {"/".join(map(str, sizes))}'
             + (f' + shared: {shared}' if shared else ''))
-    if pts is not None and kept is not None:
-        line += f'; {pts} points -> {kept} hull vertices ({b.get("reduction")})'
-    elif pts is not None:
-        line += f'; {pts} points, no reduction'
+    if b.points is not None and b.hull_vertices is not None:
+        line += f'; {b.points} points -> {b.hull_vertices} hull vertices ({b.reduction})'
+    elif b.points is not None:
+        line += f'; {b.points} points, no reduction'
     print(f'  blocks        {line}')
-    print(f'  formulation   {r.formulation}' + (f' ({b["choice"]})' if 'choice' in b else ''))
-    if r.certified_region and r.certified_region.get('kind') == 'sample':
-        cr = r.certified_region
-        n = cr['samples']
+    print(f'  formulation   {r.formulation}' + (f' ({b.choice})' if b.choice is not None else ''))
+
+
+def _print_region(r: SynthesisResult) -> None:
+    """Print where the certificate holds: a sampled mass, or a set of Δ and its probability."""
+    cr = r.certified_region
+    if cr.kind == 'sample':
+        n = cr.samples
         lmi = ('A_cl^T P A_cl <= exp(-alpha T) P' if r.sample_time else
                'A_cl^T P + P A_cl + alpha P <= 0')
         print(f'  certified     mass {r.certified_mass:.6g} on a seeded sample: '
               f'{round(r.certified_mass * n)} of {n} plants satisfy {lmi}, '
-              f'robustly stable {cr["robustly_stable_fraction"]:.6g};')
-        print(f'                mass >= {cr["mass_lower_bound"]:.6g} at '
-              f'{cr["confidence"]:g} confidence (Clopper-Pearson). Why sampled: '
-              f'{cr["description"].split(";")[0]}')
-    elif r.certified_region:
-        cr = r.certified_region
-        bounds = cr.get('bounds')
-        where = (' x '.join(f'[{lo:.6g}, {hi:.6g}]' for lo, hi in bounds) + ': ') if bounds \
-            else ''
+              f'robustly stable {cr.robustly_stable_fraction:.6g};')
+        print(f'                mass >= {cr.mass_lower_bound:.6g} at '
+              f'{cr.confidence:g} confidence (Clopper-Pearson). Why sampled: '
+              f'{cr.description.split(";")[0]}')
+    elif cr:
+        where = (' x '.join(f'[{lo:.6g}, {hi:.6g}]' for lo, hi in cr.bounds) + ': ') \
+            if cr.bounds else ''
         mass = '' if r.certified_mass is None else f', probability {r.certified_mass:.6g}'
-        print(f'  certified     {where}{cr.get("description")}{mass} '
-              f'({cr.get("mass_method")})')
-    if r.coverage is not None:
-        _print_coverage(r.coverage, r)
+        print(f'  certified     {where}{cr.description}{mass} ({cr.mass_method})')
+
+
+def _print_scenario(r: SynthesisResult) -> None:
+    """Print the scenario bounds of a Monte-Carlo design."""
+    v = r.verification
     if r.scenario is not None:
         sc = r.scenario
-        print(f'  scenario      P(a new plant violates the LMI) <= {sc["a_priori_epsilon"]:.4g} '
-              f'with confidence 1 - {sc["beta"]:g}: a priori (Campi & Garatti 2008, '
-              f'{sc["decision_variables"]} decision variables)')
-        if sc['a_posteriori_epsilon'] is not None:
-            print(f'                <= {sc["a_posteriori_epsilon"]:.4g} a posteriori from '
-                  f'{sc["support_constraints"]} support constraints (wait and judge, Campi & '
-                  f'Garatti 2018; {sc["support_method"]})')
+        print(f'  scenario      P(a new plant violates the LMI) <= {sc.a_priori_epsilon:.4g} '
+              f'with confidence 1 - {sc.beta:g}: a priori (Campi & Garatti 2008, '
+              f'{sc.decision_variables} decision variables)')
+        if sc.a_posteriori_epsilon is not None:
+            print(f'                <= {sc.a_posteriori_epsilon:.4g} a posteriori from '
+                  f'{sc.support_constraints} support constraints (wait and judge, Campi & '
+                  f'Garatti 2018; {sc.support_method})')
         else:
-            print(f'                a posteriori: {sc["a_posteriori"]}')
+            print(f'                a posteriori: {sc.a_posteriori}')
     elif r.scenario_epsilon is not None:
-        beta = v.get('scenario_beta')
-        conf = f'1 - {beta:g}' if beta is not None else '1 - beta'
+        conf = f'1 - {v.scenario_beta:g}' if v.scenario_beta is not None else '1 - beta'
         print(f'  scenario      P(a new plant violates the LMI) <= {r.scenario_epsilon:.4g} '
               f'with confidence {conf} (a priori, Campi & Garatti 2008, '
-              f'{v.get("scenario_decision_variables")} decision variables)')
-    if r.worst_case_gap is None and str(v.get('worst_case_reference', '')).startswith('not'):
-        print(f'  worst case    {v["worst_case_reference"]}')
+              f'{v.scenario_decision_variables} decision variables)')
+
+
+def _print_worst_case(r: SynthesisResult, model: Any) -> None:
+    """Print the gap to the worst-case design, or why it was not computed."""
+    reference = r.verification.worst_case_reference or ''
+    if r.worst_case_gap is None and reference.startswith('not'):
+        print(f'  worst case    {reference}')
     if r.worst_case_gap is not None:
         # A held plant is never affine in Δ: its worst case is on a grid.
         held = bool(r.sample_time) and not model.discrete
         kind = 'vertex' if model.affine and not held else 'grid'
         print(f'  worst case    {100 * r.worst_case_gap:.4g}% less conservative than the '
               f'worst-case ({kind}) design')
+
+
+def _print_verification(v: Verification) -> None:
+    """Print the stability measure on the verification set, the expected cost, the residual."""
     # Discrete time: the spectral radius and the Stein equations; else max Re λ, Lyapunov.
-    discrete = v.get('max_spectral_radius') is not None
-    measure = ('max |eig(A_d+B_d K)|', v.get('max_spectral_radius')) if discrete else \
-        ('max Re eig(A+BK)', v.get('max_real_eig'))
+    discrete = v.max_spectral_radius is not None
+    measure = ('max |eig(A_d+B_d K)|', v.max_spectral_radius) if discrete else \
+        ('max Re eig(A+BK)', v.max_real_eig)
     if measure[1] is not None:
-        stable = 'robustly stable' if v['robustly_stable'] else 'NOT stable everywhere'
+        stable = 'robustly stable' if v.robustly_stable else 'NOT stable everywhere'
         print(f'  verification  {measure[0]} = {measure[1]:.6g} on the '
-              f'{v["verification_set"]}: {stable}')
-        print(f'                E[tr P_Δ(K)] = {v["expected_cost"]:.6g} '
-              f'({v["expected_cost_method"]}{"; Stein equations" if discrete else ""})')
-    if 'lmi_residual' in v:
-        print(f'                LMI residual (largest eigenvalue) {v["lmi_residual"]:.3g}')
-    print(f'  solve         {r.solve_time_s * 1e3:.1f} ms, {r.n_variables} variables')
+              f'{v.verification_set}: {stable}')
+        print(f'                E[tr P_Δ(K)] = {v.expected_cost:.6g} '
+              f'({v.expected_cost_method}{"; Stein equations" if discrete else ""})')
+    if v.lmi_residual is not None:
+        print(f'                LMI residual (largest eigenvalue) {v.lmi_residual:.3g}')
 
 
-def _print_coverage(cov: dict[str, Any], r: SynthesisResult) -> None:
+def _print_coverage(cov: Coverage, r: SynthesisResult) -> None:
     """Print what a coverage design found: the request, the box's faces, the comparisons."""
-    objective = 'tr Y' if cov.get('objective') == 'trace_y' else '-tr P'
-    met = 'met' if cov.get('met') else 'NOT met'
+    objective = 'tr Y' if cov.objective == 'trace_y' else '-tr P'
+    met = 'met' if cov.met else 'NOT met'
     mass = r.certified_mass
     got = '' if mass is None else f'certified mass {mass:.6g}'
-    if cov.get('mass_lower_bound') is not None:
-        got += f' (>= {cov["mass_lower_bound"]:.6g} at {cov["confidence"]:g} confidence)'
-    print(f'  coverage      asked {cov["requested"]:g}: {got}, {met}; certificate '
-          f'{cov["certificate"]} ({cov.get("mass_method")})')
-    if 'solves' in cov:
-        print(f'  box search    {cov.get("search")}, {cov["solves"]} solves'
-              + (f', {cov["box_growths"]} box growths' if cov.get('box_growths') else ''))
-    for f in cov.get('face_costs', []):
-        end = ' (end of the support)' if f['at_support_end'] else ''
-        print(f'    face {f["parameter"]} {f["face"]:5s} at {f["position"]: .6g}{end}: tail '
-              f'{f["tail_mass"]:.4g}, d {objective}/d tail = {f["d_objective_d_tail"]:.6g}')
-    central = cov.get('central_box')
+    if cov.mass_lower_bound is not None:
+        got += f' (>= {cov.mass_lower_bound:.6g} at {cov.confidence:g} confidence)'
+    print(f'  coverage      asked {cov.requested:g}: {got}, {met}; certificate '
+          f'{cov.certificate} ({cov.mass_method})')
+    if cov.solves is not None:
+        print(f'  box search    {cov.search}, {cov.solves} solves'
+              + (f', {cov.box_growths} box growths' if cov.box_growths else ''))
+    for f in cov.face_costs or ():
+        end = ' (end of the support)' if f.at_support_end else ''
+        print(f'    face {f.parameter} {f.face:5s} at {f.position: .6g}{end}: tail '
+              f'{f.tail_mass:.4g}, d {objective}/d tail = {f.d_objective_d_tail:.6g}')
+    central = cov.central_box
     if central:
-        where = ' x '.join(f'[{lo:.6g}, {hi:.6g}]' for lo, hi in central['bounds'])
-        print(f'  compared      central box {where} (mass {central["mass"]:.6g}): '
-              f'tr Y {central["trace_y"]:.6f}, tr P {central["trace_p"]:.6g}')
-    pc = cov.get('pc')
+        where = ' x '.join(f'[{lo:.6g}, {hi:.6g}]' for lo, hi in central.bounds)
+        print(f'  compared      central box {where} (mass {central.mass:.6g}): '
+              f'tr Y {central.trace_y:.6f}, tr P {central.trace_p:.6g}')
+    pc = cov.pc
     if pc:
-        if pc.get('trace_y') is not None:
-            print(f'                PC order {pc["order"]} (Gauss-node box mass '
-                  f'{pc["node_box_mass"]:.6g}, the least order with >= {cov["requested"]:g}): '
-                  f'tr Y {pc["trace_y"]:.6f}, tr P {pc["trace_p"]:.6g}')
+        if pc.trace_y is not None:
+            print(f'                PC order {pc.order} (Gauss-node box mass '
+                  f'{pc.node_box_mass:.6g}, the least order with >= {cov.requested:g}): '
+                  f'tr Y {pc.trace_y:.6f}, tr P {pc.trace_p:.6g}')
         else:
-            print(f'                PC: {pc.get("reason")}')
-    wc = cov.get('worst_case')
+            print(f'                PC: {pc.reason}')
+    wc = cov.worst_case
     if wc:
         print('                worst case: ' + (
-            f'tr Y {wc["trace_y"]:.6f}, tr P {wc["trace_p"]:.6g}' if 'trace_y' in wc
-            else wc.get('reason', '')))
+            f'tr Y {wc.trace_y:.6f}, tr P {wc.trace_p:.6g}' if wc.trace_y is not None
+            else wc.reason or ''))
 
 
 def run_synthesize(args: argparse.Namespace) -> int:
@@ -245,7 +276,7 @@ def run_synthesize(args: argparse.Namespace) -> int:
         print_json(r.to_dict())
     else:
         # The objective actually solved: max tr Y can be degenerate and switch to min tr P.
-        solved = r.verification.get('objective') or settings['objective']
+        solved = r.verification.objective or settings['objective']
         if r.method == Method.PC_LOWER_BOUND:
             head = (f'{read.names} (model {model.hash}): method {settings["method"]}, max tr '
                     'of a full P̄ on the Galerkin system, K fitted')

@@ -49,12 +49,13 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from pc_robust_ros import __version__
 from pc_robust_ros.core.draws import draw_deltas, draw_initial_states
-from pc_robust_ros.core.errors import PcRobustError
+from pc_robust_ros.core.errors import PcRobustError, ResultError
 from pc_robust_ros.core.sampling import check_sampling
 from pc_robust_ros.core.simulate import BatchSimulator
 from pc_robust_ros.params import SIM_SETTINGS, ConfigError, check_sim_settings
 from pc_robust_ros.runs import RunLogError
 from pc_robust_ros.runs.errors import MessageError
+from pc_robust_ros.runs.report import SynthesisReport
 from pc_robust_ros.runs.schema import INPUT_LABELS, SAMPLE_LABELS, STATE_LABELS
 from pc_robust_ros.runs.simulation import (
     SimulationLog,
@@ -155,7 +156,7 @@ class SimulatorNode(Node):
         settings = self._params.snapshot().settings
         return max(1, int(round(settings['duration'] / settings['dt'])))
 
-    def _sample_time(self, report: dict[str, Any] | None, settings: dict[str, Any],
+    def _sample_time(self, report: SynthesisReport | None, settings: dict[str, Any],
                      design: str) -> tuple[float, float]:
         """Return the controller sample time to run (0: continuous) and the design's own.
 
@@ -163,10 +164,9 @@ class SimulatorNode(Node):
         when the report's ``sample_time`` is not a number of seconds.
         """
         design_T = 0.0
-        value = None if report is None else report.get('sample_time')
+        value = None if report is None else report.result.sample_time
         if value is not None:
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                    not math.isfinite(value) or value < 0:
+            if not math.isfinite(value) or value < 0:
                 raise MessageError(f'the design report\'s sample_time must be a number of '
                                    f'seconds >= 0, got {value!r}')
             design_T = float(value)
@@ -179,8 +179,8 @@ class SimulatorNode(Node):
         # A discrete-time model is controlled at its own period whatever was asked.
         return check_sampling(self._model, settings['dt'], used)[0], design_T
 
-    def _skip(self, design: str, topic: str, exc: Exception) -> None:
-        reason = f'run of {design} ({topic}) skipped: {exc}'
+    def _skip(self, design: str, topic: str, why: Exception | str) -> None:
+        reason = f'run of {design} ({topic}) skipped: {why}'
         self.get_logger().error(reason)
         with self._lock:
             self._rejected = reason
@@ -246,8 +246,12 @@ class SimulatorNode(Node):
             return
         self._queue.put(_Run(topic, K, msg, self.get_clock().now().nanoseconds))
 
-    def _report_for(self, run: _Run, wait_s: float = 1.0) -> tuple[dict[str, Any] | None, str]:
-        """Return the synthesis report latched beside the gain, when it matches the gain."""
+    def _report_for(self, run: _Run, wait_s: float = 1.0
+                    ) -> tuple[SynthesisReport | None, str]:
+        """Return the synthesis report latched beside the gain, when it matches the gain.
+
+        Raises ResultError when the report of the gain does not read as a report.
+        """
         end = time.monotonic() + wait_s
         while True:
             with self._lock:
@@ -255,11 +259,12 @@ class SimulatorNode(Node):
             if entry is not None:
                 try:
                     rep = json.loads(entry[1])
-                    if rep.get('K') is not None and np.allclose(rep['K'], run.K, rtol=1e-12,
-                                                                atol=0.0):
-                        return rep, entry[1]
-                except (ValueError, TypeError):
-                    pass
+                    same = rep.get('K') is not None and np.allclose(rep['K'], run.K,
+                                                                     rtol=1e-12, atol=0.0)
+                except (ValueError, TypeError, AttributeError):
+                    same = False
+                if same:
+                    return SynthesisReport.from_dict(rep), entry[1]
             if time.monotonic() >= end or self._stop.is_set():
                 return None, ''
             time.sleep(0.02)
@@ -300,9 +305,14 @@ class SimulatorNode(Node):
         self._publish_diagnostics()
 
     def _simulate(self, run: _Run) -> None:
-        report, report_text = self._report_for(run)
+        try:
+            report, report_text = self._report_for(run)
+        except ResultError as exc:
+            self._skip(design_label(run.topic, None), run.topic,
+                       f'its report does not read as a synthesis report: {exc}')
+            return
         settings = self._params.snapshot().settings
-        design = design_label(run.topic, report)
+        design = design_label(run.topic, None if report is None else report.result)
         try:
             sample_time, design_sample_time = self._sample_time(report, settings, design)
         except PcRobustError as exc:

@@ -22,7 +22,6 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any
 
 from pc_robust_ros.core.model import UncertainModel
-from pc_robust_ros.core.names import Status
 from pc_robust_ros.params import design_arguments
 
 __all__ = ['SolvePool', 'solve_job']
@@ -36,15 +35,15 @@ def solve_job(model: UncertainModel, settings: dict[str, Any]) -> dict[str, Any]
 
     The model comes as the node built it (pickled): the worker never reads or builds it.
     """
-    from pc_robust_ros.core import PcRobustError, design
+    from pc_robust_ros.core import PcRobustError, SynthesisResult, design
 
     try:
         r = design(model, settings['method'], **design_arguments(settings))
     except PcRobustError as exc:
-        return {'status': Status.ERROR.value, 'reason': str(exc), 'K': None}
+        r = SynthesisResult.error(str(exc))
     except MemoryError as exc:
-        return {'status': Status.ERROR.value, 'K': None,
-                'reason': f'out of memory: {str(exc).splitlines()[0] if str(exc) else exc!r}'}
+        r = SynthesisResult.error(
+            f'out of memory: {str(exc).splitlines()[0] if str(exc) else exc!r}')
     return r.to_dict()
 
 

@@ -38,7 +38,9 @@ from std_srvs.srv import Trigger
 
 from pc_robust_ros.core.errors import PcRobustError
 from pc_robust_ros.core.names import Status
+from pc_robust_ros.core.result import SynthesisResult
 from pc_robust_ros.params import SYNTHESIS_SETTINGS, check_synthesis_settings
+from pc_robust_ros.runs.report import GainModel, SynthesisReport
 
 from .messages import LATCHED, REQUESTS, matrix_to_msg
 from .parameters import NodeParameters, run_node
@@ -59,10 +61,10 @@ class _Synthesis:
         """Start the worker and create the publishers (configure)."""
         self._busy = threading.Lock()
         self._state_lock = threading.Lock()
-        self._last: dict[str, Any] | None = None
+        self._last: SynthesisReport | None = None
         self._last_gain: np.ndarray | None = None
         self._last_report: String | None = None
-        self._gain_model: dict[str, Any] | None = None
+        self._gain_model: GainModel | None = None
         self._closing = False
         self._publishing = False
         self._pool = SolvePool()
@@ -131,38 +133,32 @@ class _Synthesis:
             t0 = time.perf_counter()
             try:
                 fut: Future = self._pool.submit(model, settings)
-                result = fut.result()
+                result = SynthesisResult.from_dict(fut.result())
             except (BrokenProcessPool, CancelledError, RuntimeError) as exc:
                 if self._closing:
                     return False, 'shutting down: the synthesis was stopped, nothing published'
                 self._pool = SolvePool()
-                result = {'status': Status.ERROR.value,
-                          'reason': f'the solver process died ({exc})', 'K': None}
+                result = SynthesisResult.error(f'the solver process died ({exc})')
             wall = time.perf_counter() - t0
             if self._closing:
                 return False, 'shutting down: the result was not published'
             if not self._publishing:
                 return False, 'inactive: the node was deactivated during the solve; nothing ' \
                               'published'
-            ok = result.get('status') == Status.OPTIMAL and result.get('K') is not None
-            report = dict(result)
-            report['parameters'] = {**settings, **model_params}
-            report['model_hash'] = model.hash
-            report['node'] = self.get_fully_qualified_name()
-            report['wall_time_s'] = wall
-            report['gain_published'] = ok
+            ok = result.ok
             if ok:
-                K = np.asarray(result['K'], dtype=float)
-                self._gain_pub.publish(matrix_to_msg(K))
-                self._last_gain = K
-                self._gain_model = {'model_hash': model.hash, 'description':
-                                    model_params.get('model.description', '')}
-            else:
-                report['gain_unchanged'] = self._last_gain is not None
+                self._gain_pub.publish(matrix_to_msg(result.K))
+                self._last_gain = result.K
+                self._gain_model = GainModel(model_hash=model.hash, description=model_params.get(
+                    'model.description', ''))
             # The model the latched gain was designed for: this one, or (after a refused
             # solve) an earlier one, never a half-applied change.
-            report['gain_model'] = self._gain_model
-            self._last_report = String(data=json.dumps(report, allow_nan=False))
+            report = SynthesisReport.of(
+                result, parameters={**settings, **model_params}, model_hash=model.hash,
+                node=self.get_fully_qualified_name(), wall_time_s=wall, gain_published=ok,
+                gain_unchanged=None if ok else self._last_gain is not None,
+                gain_model=self._gain_model)
+            self._last_report = String(data=json.dumps(report.to_dict(), allow_nan=False))
             self._report_pub.publish(self._last_report)
             with self._state_lock:
                 self._last = report
@@ -185,40 +181,18 @@ class _Synthesis:
         busy = self._busy.locked()
         if last is None:
             status.level, status.message = DiagnosticStatus.OK, 'no synthesis yet'
-        elif last.get('status') == Status.OPTIMAL:
-            v = last.get('verification') or {}
-            stable = v.get('robustly_stable', False)
+        elif last.result.status == Status.OPTIMAL:
+            stable = last.result.verification.robustly_stable
             status.level = DiagnosticStatus.OK if stable else DiagnosticStatus.WARN
             status.message = (f'{Status.OPTIMAL}' if stable else
                               f'{Status.OPTIMAL}, but the gain is not stable over the whole '
                               'support')
         else:
             status.level = DiagnosticStatus.ERROR
-            status.message = f'{last.get("status")}: gain not updated'
-        values = {'busy': busy}
+            status.message = f'{last.result.status}: gain not updated'
+        values: dict[str, Any] = {'busy': busy}
         if last is not None:
-            v = last.get('verification') or {}
-            mre = v.get('max_real_eig')
-            rad = v.get('max_spectral_radius')
-            # A stability margin either way: -max Re λ, or 1 - max |λ| in discrete time.
-            margin = (None if mre is None else -mre) if rad is None else 1.0 - rad
-            values.update({
-                'status': last.get('status'), 'solve_time_s': last.get('solve_time_s'),
-                'sample_time': last.get('sample_time'),
-                'verification_margin': margin,
-                'max_real_eig': mre, 'max_spectral_radius': rad,
-                'trace_y': last.get('trace_y'),
-                'p_norm': last.get('p_norm'), 'certified_mass': last.get('certified_mass'),
-                'certified_mass_method': (last.get('certified_region') or {}).get(
-                    'mass_method'),
-                'coverage': (last.get('coverage') or {}).get('requested', 0.0),
-                'coverage_met': (last.get('coverage') or {}).get('met'),
-                'scenario_epsilon': last.get('scenario_epsilon'),
-                'scenario_epsilon_a_posteriori': (last.get('scenario') or {}).get(
-                    'a_posteriori_epsilon'),
-                'method': last.get('method'), 'model_hash': last.get('model_hash'),
-                'reason': last.get('reason') or '',
-            })
+            values.update(_diagnostic_values(last))
         status.values = [KeyValue(key=k, value='' if v is None else str(v))
                          for k, v in values.items()]
         arr = DiagnosticArray(status=[status])
@@ -315,19 +289,37 @@ class SynthesisLifecycleNode(_Synthesis, LifecycleNode):
             super().close()
 
 
-def _one_line(result: dict[str, Any]) -> str:
-    status = result.get('status')
-    if status == Status.OPTIMAL and result.get('trace_y') is not None:
-        T = result.get('sample_time') or 0
-        cov = result.get('coverage') or {}
-        mass = result.get('certified_mass')
-        return (f'{status}: tr Y = {result["trace_y"]:.6f}, ||P|| = {result["p_norm"]:.2f}, '
+def _diagnostic_values(report: SynthesisReport) -> dict[str, Any]:
+    """Return the diagnostics of the last synthesis (key -> value; None is shown as '')."""
+    r = report.result
+    v, cov, sc = r.verification, r.coverage, r.scenario
+    mre, rad = v.max_real_eig, v.max_spectral_radius
+    # A stability margin either way: -max Re λ, or 1 - max |λ| in discrete time.
+    margin = (None if mre is None else -mre) if rad is None else 1.0 - rad
+    return {
+        'status': r.status, 'solve_time_s': r.solve_time_s, 'sample_time': r.sample_time,
+        'verification_margin': margin, 'max_real_eig': mre, 'max_spectral_radius': rad,
+        'trace_y': r.trace_y, 'p_norm': r.p_norm, 'certified_mass': r.certified_mass,
+        'certified_mass_method': r.certified_region.mass_method,
+        'coverage': 0.0 if cov is None else cov.requested,
+        'coverage_met': None if cov is None else cov.met,
+        'scenario_epsilon': r.scenario_epsilon,
+        'scenario_epsilon_a_posteriori': None if sc is None else sc.a_posteriori_epsilon,
+        'method': r.method, 'model_hash': report.model_hash, 'reason': r.reason or '',
+    }
+
+
+def _one_line(r: SynthesisResult) -> str:
+    if r.status == Status.OPTIMAL and r.trace_y is not None:
+        T = r.sample_time or 0
+        cov, mass = r.coverage, r.certified_mass
+        return (f'{r.status}: tr Y = {r.trace_y:.6f}, ||P|| = {r.p_norm:.2f}, '
                 + (f'sample time {T:g} s, ' if T else '')
-                + (f'coverage {cov["requested"]:g}: certified mass {mass:.6g} '
-                   f'({cov["certificate"]}), ' if cov and mass is not None else '')
-                + f'solve {1e3 * result["solve_time_s"]:.1f} ms ({result.get("solver")})')
-    reason = str(result.get('reason') or '').splitlines()[0] if result.get('reason') else ''
-    return f'{status}: {reason}'[:500]
+                + (f'coverage {cov.requested:g}: certified mass {mass:.6g} '
+                   f'({cov.certificate}), ' if cov and mass is not None else '')
+                + f'solve {1e3 * r.solve_time_s:.1f} ms ({r.solver})')
+    reason = r.reason.splitlines()[0] if r.reason else ''
+    return f'{r.status}: {reason}'[:500]
 
 
 def main(args: list[str] | None = None) -> int:

@@ -45,8 +45,8 @@ def _colors(designs: Sequence[DesignResult]) -> list[str]:
     out = []
     others = iter(_OTHER_COLORS * (1 + len(designs) // len(_OTHER_COLORS)))
     for d in designs:
-        method = (d.summary['synthesis'] or {}).get('method')
-        c = _METHOD_COLORS.get(str(method))
+        y = d.summary['synthesis']
+        c = _METHOD_COLORS.get(str(None if y is None else y.method))
         if c is None or c in used:
             c = next(x for x in others if x not in used)
         used.add(c)
@@ -198,10 +198,11 @@ def _plot_eigenvalues(comp: Comparison, colors: list[str], path: Path) -> Path |
             delta = d.data.deltas[:, 0]
             order = np.argsort(delta)
             ax2.plot(delta[order], mre[order], color=c, lw=1.5, marker='.', ms=3)
-            region = (d.summary['certificate'] or {}).get('certified_region') or {}
+            cert = d.summary['certificate']
+            region = cert['certified_region'] if cert else None
             try:
-                blo, bhi = (float(b) for b in region['bounds'][0])
-            except (KeyError, TypeError, ValueError, IndexError):
+                blo, bhi = (float(b) for b in region.bounds[0])  # type: ignore[union-attr]
+            except (AttributeError, TypeError, ValueError, IndexError):
                 pass
             else:
                 ax2.axvspan(blo, bhi, color=c, alpha=0.08, label='certified interval')
@@ -248,9 +249,8 @@ def _plot_mass(comp: Comparison, colors: list[str], path: Path) -> Path | None:
         return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
     drawn = [(d, c) for d, c in zip(comp.designs, colors, strict=True)
-             if d.summary['synthesis'] and number(d.summary['synthesis']['certified_mass'])
-             and number(d.summary['synthesis']['lmi_size'])
-             and d.summary['synthesis']['lmi_size'] > 0]
+             if d.summary['synthesis'] and number(d.summary['synthesis'].certified_mass)
+             and number(d.summary['synthesis'].lmi_size) and d.summary['synthesis'].lmi_size > 0]
     if not drawn:
         return None
     fig = Figure(figsize=(9, 5.5), layout='constrained')
@@ -263,10 +263,10 @@ def _plot_mass(comp: Comparison, colors: list[str], path: Path) -> Path | None:
     names: dict[tuple[int, float], tuple[list[str], str]] = {}
     for d, c in drawn:
         y = d.summary['synthesis']
-        ax.scatter([y['lmi_size']], [y['certified_mass']], s=70, color=c, zorder=3,
-                   marker=markers.get(y['method'], '^'), edgecolors='k',
-                   label=f'{d.label}: mass {y["certified_mass"]:.4f}, {y["lmi_size"]} rows')
-        key = (int(y['lmi_size']), round(float(y['certified_mass']), 9))
+        ax.scatter([y.lmi_size], [y.certified_mass], s=70, color=c, zorder=3,
+                   marker=markers.get(y.method, '^'), edgecolors='k',
+                   label=f'{d.label}: mass {y.certified_mass:.4f}, {y.lmi_size} rows')
+        key = (int(y.lmi_size), round(float(y.certified_mass), 9))
         names.setdefault(key, ([], c))[0].append(d.label)
     for (x, y), (labels, c) in names.items():  # one annotation per point
         ax.annotate(', '.join(labels), (x, y), xytext=(6, -12), textcoords='offset points',

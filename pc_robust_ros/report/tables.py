@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from pc_robust_ros.analysis.comparison import Comparison
+from pc_robust_ros.analysis.comparison import Comparison, SynthesisFigures
 
 __all__ = ['format_tables', 'tables', 'text_table', 'md_table', 'csv_rows', 'controller',
            'CSV_COLUMNS', 'TEXT_WIDTH']
@@ -101,11 +101,11 @@ def _rows_synthesis(comp: Comparison) -> tuple[list[str], list[list[str]]]:
         if y is None:
             rows.append([_name(d.label), 'no report'] + ['-'] * 7)
             continue
-        ms = None if y['solve_time_s'] is None else 1e3 * y['solve_time_s']
-        rows.append([_name(d.label), str(y['status'] or '-')[:12],
-                     _g(y['trace_y'], '.2f'), _g(y['p_norm'], '.1f'), _g(ms, '.1f'),
-                     _g(y['lmi_size'], 'd'), _g(y['certified_mass'], '.4f'),
-                     _g(y['scenario_epsilon'], '.3f'), _g(y['worst_case_gap'], '.2e')])
+        ms = None if y.solve_time_s is None else 1e3 * y.solve_time_s
+        rows.append([_name(d.label), str(y.status or '-')[:12],
+                     _g(y.trace_y, '.2f'), _g(y.p_norm, '.1f'), _g(ms, '.1f'),
+                     _g(y.lmi_size, 'd'), _g(y.certified_mass, '.4f'),
+                     _g(y.scenario_epsilon, '.3f'), _g(y.worst_case_gap, '.2e')])
     return head, rows
 
 
@@ -209,13 +209,29 @@ CSV_COLUMNS = (
 )
 
 
+#: The CSV columns of the synthesis figures (:class:`SynthesisFigures`): column -> attribute.
+_SYNTHESIS_COLUMNS = {
+    'expected_cost': 'expected_cost', 'method': 'method', 'order': 'order',
+    'mc_samples': 'samples', 'mc_seed': 'seed', 'status': 'status', 'trace_y': 'trace_y',
+    'p_norm': 'p_norm', 'solve_time_s': 'solve_time_s', 'lmi_size': 'lmi_size',
+    'certified_mass': 'certified_mass', 'scenario_epsilon': 'scenario_epsilon',
+    'worst_case_gap': 'worst_case_gap',
+}
+
+
+def _synthesis_columns(y: SynthesisFigures | None) -> dict[str, Any]:
+    """Return the synthesis columns of a design's row (empty without a report)."""
+    return {col: None if y is None else getattr(y, name)
+            for col, name in _SYNTHESIS_COLUMNS.items()}
+
+
 def csv_rows(comp: Comparison) -> list[dict[str, Any]]:
     """Return one flat row per design, with the keys :data:`CSV_COLUMNS`."""
     rows = []
     for d in comp.designs:
         s = d.summary
         stab, ms, fit = s['stability'], s['mean_square'] or {}, s['decay'] or {}
-        cert, cost, y = s['certificate'] or {}, s['cost'] or {}, s['synthesis'] or {}
+        cert, cost, y = s['certificate'] or {}, s['cost'] or {}, s['synthesis']
         row = {
             'label': d.label, 'design': s['design'], 'run_id': s['run_id'], 'path': s['path'],
             'model_hash': s['model_hash'], 'samples': s['samples'], 'dt': s['dt'],
@@ -241,13 +257,7 @@ def csv_rows(comp: Comparison) -> list[dict[str, Any]]:
             'cost_p99': cost.get('p99'), 'cost_worst': cost.get('worst'),
             'cost_infinite_count': cost.get('infinite_count'),
             'lyapunov_cost_mean': cost.get('lyapunov_mean'),
-            'expected_cost': y.get('expected_cost'), 'method': y.get('method'),
-            'order': y.get('order'), 'mc_samples': y.get('samples'), 'mc_seed': y.get('seed'),
-            'status': y.get('status'), 'trace_y': y.get('trace_y'), 'p_norm': y.get('p_norm'),
-            'solve_time_s': y.get('solve_time_s'), 'lmi_size': y.get('lmi_size'),
-            'certified_mass': y.get('certified_mass'),
-            'scenario_epsilon': y.get('scenario_epsilon'),
-            'worst_case_gap': y.get('worst_case_gap'),
+            **_synthesis_columns(y),
             'warnings': ' | '.join(s['warnings']),
         }
         rows.append(row)

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from pc_robust_ros.core.model import UncertainModel
-from pc_robust_ros.core.result import design_name
+from pc_robust_ros.core.result import SynthesisResult, design_name
 
 from .metadata import model_metadata, versions_metadata
 from .schema import (
@@ -64,10 +64,10 @@ def report_topic(gain_topic: str) -> str:
     return f'{head}/report' if last == 'gain' else f'{gain_topic}_report'
 
 
-def design_label(gain_topic: str, report: Mapping[str, Any] | None) -> str:
-    """Return a run's design name: from the synthesis report, else the gain topic's node."""
+def design_label(gain_topic: str, result: SynthesisResult | None) -> str:
+    """Return a run's design name: from the synthesis result, else the gain topic's node."""
     base = gain_topic.strip('/').split('/')[0] if gain_topic.strip('/') else 'design'
-    return design_name(report, for_path=True) or base
+    return design_name(result, for_path=True) or base
 
 
 def controller_label(sample_time: float | None) -> str:

@@ -196,16 +196,16 @@ def solve_one(model: UncertainModel, spec: SolveSpec) -> dict[str, Any]:
     row['wall_time_s'] = time.perf_counter() - t0
     b = r.blocks
     v = r.verification
-    bounds = r.certified_region.get('bounds') if r.certified_region else None
+    bounds = r.certified_region.bounds
     row.update(
-        lmi_size=b.get('lmi_size'), n_variables=r.n_variables, points=b.get('points'),
-        hull_vertices=b.get('hull_vertices'), status=r.status, trace_y=r.trace_y,
+        lmi_size=b.lmi_size, n_variables=r.n_variables, points=b.points,
+        hull_vertices=b.hull_vertices, status=r.status, trace_y=r.trace_y,
         p_norm=r.p_norm, trace_p=None if r.P is None else float(np.trace(r.P)),
         certified_mass=r.certified_mass,
         certified_bounds=None if bounds is None else json.dumps([[float(x) for x in lh]
                                                                  for lh in bounds]),
         worst_case_gap=r.worst_case_gap, scenario_epsilon=r.scenario_epsilon,
-        max_real_eig=v.get('max_real_eig'), robustly_stable=v.get('robustly_stable'),
+        max_real_eig=v.max_real_eig, robustly_stable=v.robustly_stable,
         solver=r.solver, solve_time_s=r.solve_time_s, reason=r.reason)
     return normalise(row)
 
