@@ -35,7 +35,7 @@ from .errors import ResultError
 
 __all__ = ['Record', 'Reader', 'key', 'to_jsonable', 'number', 'integer', 'boolean', 'text',
            'json_value', 'sequence', 'mapping', 'choice_of', 'record_of', 'records_of',
-           'matrix']
+           'array', 'matrix']
 
 #: A reader: (JSON value, the key's dotted name) -> the typed value; raises ResultError.
 Reader = Callable[[Any, str], Any]
@@ -184,6 +184,16 @@ def records_of(kind: type[_R]) -> Reader:
     return sequence(record_of(kind), 'a list of objects')
 
 
+def array(value: Any, where: str) -> Any:
+    """Read an array of numbers of any shape (null entries become NaN) or null."""
+    if value is None:
+        return None
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise _fail(where, 'an array of numbers or null', value) from None
+
+
 def matrix(value: Any, where: str) -> Any:
     """Read a matrix (a list of rows of numbers; null entries become NaN) or null."""
     if value is None:
@@ -272,7 +282,7 @@ class Record:
         """Return the keys :meth:`to_dict` writes: those read, or :meth:`layout` and ``extra``."""
         return (*self.layout(), *self.extra) if self.json_keys is None else self.json_keys
 
-    def value(self, name: str) -> Any:
+    def value_of(self, name: str) -> Any:
         """Return the value of the key ``name``: a field, a derived key, or an extra key."""
         if name in self.readers() or name in self.derived:
             return getattr(self, name)
@@ -280,7 +290,7 @@ class Record:
 
     def to_dict(self) -> dict[str, Any]:
         """Return the record as plain JSON values, with the keys :meth:`written_keys`."""
-        return {k: to_jsonable(self.value(k)) for k in self.written_keys()}
+        return {k: to_jsonable(self.value_of(k)) for k in self.written_keys()}
 
     def __bool__(self) -> bool:
         """Return False for an empty object (``{}``), as for a dict."""

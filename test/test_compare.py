@@ -17,6 +17,7 @@ from truth import references
 
 from pc_robust_ros import __version__
 from pc_robust_ros.analysis import CompareError, compare, fit_decay_rate, quantile, read_run
+from pc_robust_ros.analysis.summary import DesignSummary
 from pc_robust_ros.cli.compare import add_arguments, run
 from pc_robust_ros.core import SynthesisResult, synthesize
 from pc_robust_ros.core.draws import draw_deltas, draw_initial_states
@@ -123,18 +124,18 @@ def test_labels_stability_and_common_random_numbers(comparison):
     assert comparison.warnings == ()
     pc, mc, wc, zero = d.values()
     # PC order 5 is robustly stable on the whole support U[-1, 1].
-    assert pc.summary['stability']['stable_fraction'] == 1.0
-    assert mc.summary['stability']['stable_fraction'] == 1.0
-    assert pc.summary['stability']['max_real_eig_max'] == pytest.approx(-0.1133, abs=2e-3)
+    assert pc.summary.stability.stable_fraction == 1.0
+    assert mc.summary.stability.stable_fraction == 1.0
+    assert pc.summary.stability.max_real_eig_max == pytest.approx(-0.1133, abs=2e-3)
     # The open loop is unstable at every Δ (+0.293 at Δ = 0).
-    assert zero.summary['stability']['stable_fraction'] == 0.0
+    assert zero.summary.stability.stable_fraction == 0.0
     assert zero.max_real_eig.min() > 0.25
     for x in d.values():
-        assert x.summary['stability']['diverged_fraction'] == 0.0
+        assert x.summary.stability.diverged_fraction == 0.0
         assert not x.data.truncated and x.data.steps_read == STEPS
         assert x.warnings == ()
-    assert pc.summary['synthesis'].lmi_size == 72
-    assert mc.summary['synthesis'].scenario_epsilon == pytest.approx(
+    assert pc.summary.synthesis.lmi_size == 72
+    assert mc.summary.synthesis.scenario_epsilon == pytest.approx(
         references()['scenario_epsilon']['samples'][50], abs=1e-5)
 
 
@@ -147,7 +148,7 @@ def test_mean_square_matches_the_simulation_and_the_logged_topic(comparison, run
     with RunReader(runs['pc'][0]) as r:
         logged = r.series('/f16_sim/mean_square').values
     np.testing.assert_allclose(pc.mean_square[1:], logged, rtol=1e-13)
-    assert pc.summary['mean_square']['logged_max_rel_diff'] < 1e-12
+    assert pc.summary.mean_square.logged_max_rel_diff < 1e-12
 
 
 def test_cost_against_an_independent_integration(f16, comparison, runs, draws, designs):
@@ -172,47 +173,47 @@ def test_cost_against_an_independent_integration(f16, comparison, runs, draws, d
         PhiT = sla.expm(Acl * T)
         exact = x0[s] @ (P - PhiT.T @ P @ PhiT) @ x0[s]
         assert pc.cost[s] == pytest.approx(exact, rel=2e-2)
-        assert pc.summary['cost']['lyapunov_per_plant'][s] == pytest.approx(
+        assert pc.summary.cost.lyapunov_per_plant[s] == pytest.approx(
             x0[s] @ P @ x0[s], rel=1e-9)
-    c = pc.summary['cost']
-    assert c['mean'] == pytest.approx(pc.cost.mean())
-    assert c['p95'] == pytest.approx(np.percentile(pc.cost, 95))
-    assert c['worst'] == pc.cost.max() and c['worst_plant'] == int(np.argmax(pc.cost))
-    assert c['expected_cost_report'] == pytest.approx(1035.67, rel=1e-4)
+    c = pc.summary.cost
+    assert c.mean == pytest.approx(pc.cost.mean())
+    assert c.p95 == pytest.approx(np.percentile(pc.cost, 95))
+    assert c.worst == pc.cost.max() and c.worst_plant == int(np.argmax(pc.cost))
+    assert c.expected_cost_report == pytest.approx(1035.67, rel=1e-4)
     # A horizon cost stays below the infinite-horizon cost of the same plant, up to the
     # trapezoid's overestimate of the fast transient (the integrand is convex there).
-    assert np.all(pc.cost <= c['lyapunov_per_plant'] * 1.05)
-    assert c['lyapunov_mean'] == pytest.approx(c['mean'], rel=0.1)
+    assert np.all(pc.cost <= c.lyapunov_per_plant * 1.05)
+    assert c.lyapunov_mean == pytest.approx(c.mean, rel=0.1)
 
 
 def test_the_certified_bound_holds_where_the_plants_are_certified(comparison, runs, designs):
     pc = by_label(comparison)['PC order 5']
-    cert = pc.summary['certificate']
+    cert = pc.summary.certificate
     P = designs['pc'].P
     w = np.linalg.eigvalsh(P)
-    assert cert['kappa'] == pytest.approx(w[-1] / w[0], rel=1e-9)
-    assert cert['alpha'] == designs['pc'].alpha
-    np.testing.assert_allclose(pc.bound, cert['kappa'] * pc.mean_square[0]
-                               * np.exp(-cert['alpha'] * pc.t), rtol=1e-12)
+    assert cert.kappa == pytest.approx(w[-1] / w[0], rel=1e-9)
+    assert cert.alpha == designs['pc'].alpha
+    np.testing.assert_allclose(pc.bound, cert.kappa * pc.mean_square[0]
+                               * np.exp(-cert.alpha * pc.t), rtol=1e-12)
     # U[-1, 1] draws: about 7% of the plants lie outside [-0.932, 0.932].
     lo, hi = designs['pc'].certified_region.bounds[0]
     inside = (runs['pc'][1].max_real_eig < 0)  # all stable, but not all certified
     assert inside.all()
     deltas = pc.data.deltas[:, 0]
     np.testing.assert_array_equal(pc.in_region, (deltas >= lo) & (deltas <= hi))
-    assert 0.85 < cert['in_region_fraction'] < 1.0
+    assert 0.85 < cert.in_region_fraction < 1.0
     assert np.all(pc.covered[pc.in_region])  # convexity: the region satisfies the LMI
-    assert cert['bound_holds_covered'] is True
-    assert 'of probability 0.9325' in cert['statement']
+    assert cert.bound_holds_covered is True
+    assert 'of probability 0.9325' in cert.statement
     # Every plant inside the region: the bound lies above the whole E|x|^2 curve.
     inside_run = compare([runs['pc_inside'][0]]).designs[0]
-    assert inside_run.summary['certificate']['in_region_fraction'] == 1.0
+    assert inside_run.summary.certificate.in_region_fraction == 1.0
     assert np.all(inside_run.bound >= inside_run.mean_square)
-    assert inside_run.summary['certificate']['bound_holds_all'] is True
+    assert inside_run.summary.certificate.bound_holds_all is True
     # The worst-case design certifies the whole box: its bound covers every plant.
     wc = by_label(comparison)['worst case']
-    assert wc.summary['certificate']['in_region_fraction'] == 1.0
-    assert wc.summary['certificate']['covered_fraction'] == 1.0
+    assert wc.summary.certificate.in_region_fraction == 1.0
+    assert wc.summary.certificate.covered_fraction == 1.0
     assert np.all(wc.bound >= wc.mean_square)
     # No report, no bound.
     assert by_label(comparison)['zero'].bound is None
@@ -225,10 +226,10 @@ def test_decay_rate_fit(comparison):
     assert (fit['t_start'], fit['t_end'], fit['points']) == (5.0, 10.0, 101)
     pc, mc, wc, zero = comparison.designs
     for d in (pc, mc, wc):
-        f = d.summary['decay']
-        assert f['rate'] > f['certified_alpha'] and f['exceeds_alpha'] is True
-        assert f['t_start'] == pytest.approx(5.0) and f['tail'] == 0.5
-    assert zero.summary['decay']['rate'] < 0  # the open loop grows
+        f = d.summary.decay
+        assert f.rate > f.certified_alpha and f.exceeds_alpha is True
+        assert f.t_start == pytest.approx(5.0) and f.tail == 0.5
+    assert zero.summary.decay.rate < 0  # the open loop grows
     assert quantile([1.0, 2.0, np.inf], 0.99) == np.inf
     assert quantile([1.0, 2.0, 3.0], 0.5) == 2.0
 
@@ -257,6 +258,13 @@ def test_outputs_files_tables_and_report(comparison, tmp_path):
     text = format_tables(comparison)
     assert max(len(line) for line in text.splitlines()) <= 100
     assert 'PC order 5' in text and '100.0%' in text
+    # compare.json reads back as the typed summary, and writes the same JSON.
+    for d in doc['designs']:
+        back = DesignSummary.from_dict(d)
+        assert json.dumps(back.to_dict(), allow_nan=False) == json.dumps(d, allow_nan=False)
+    zero = comparison.designs[-1].summary
+    assert back.label == zero.label == 'zero' and back.certificate is None
+    assert back.cost.mean == zero.cost.mean and np.array_equal(back.K, zero.K)
 
 
 def _parser():
@@ -294,8 +302,8 @@ def test_a_cut_off_run_gives_a_warning_and_partial_results(runs, tmp_path, capsy
     comp = compare([runs['mc'][0], cut])
     pc = comp.designs[1]
     assert any('cut off' in w for w in pc.warnings)
-    assert pc.summary['stability']['stable_fraction'] == 1.0
-    assert pc.cost is not None and pc.summary['cost']['horizon_s'] < STEPS * DT
+    assert pc.summary.stability.stable_fraction == 1.0
+    assert pc.cost is not None and pc.summary.cost.horizon_s < STEPS * DT
     np.testing.assert_allclose(pc.mean_square, runs['pc'][1].x[:len(pc.t)].__pow__(2)
                                .sum(axis=2).mean(axis=1), rtol=1e-13)
     assert any('horizons differ' in w for w in comp.warnings)
@@ -311,7 +319,7 @@ def test_a_cut_off_run_gives_a_warning_and_partial_results(runs, tmp_path, capsy
     bad.write_bytes(raw)
     c = compare([bad]).designs[0]
     assert c.data.truncated and any('corrupt' in w for w in c.warnings)
-    assert c.summary['stability']['stable_fraction'] == 1.0
+    assert c.summary.stability.stable_fraction == 1.0
 
 
 def test_different_draws_are_flagged(f16, runs, designs, tmp_path):
@@ -327,7 +335,7 @@ def test_a_report_that_does_not_read_is_left_out_by_name(f16, designs, draws, tm
     run_dir, _ = write_sim_run(tmp_path, f16, designs['pc'].K, deltas[:20], x0[:20],
                                steps=20, report=report, label_report=False)
     d = compare([run_dir]).designs[0]
-    assert d.data.report is None and d.summary['synthesis'] is None
+    assert d.data.report is None and d.summary.synthesis is None
     assert ("/pc_synthesis/report is not a synthesis report (sample_time must be a number or "
             "null, got 'fast'): it is left out") in d.warnings
     assert 'run_info says a synthesis report was logged, but it is not in the file' in \
@@ -367,10 +375,10 @@ def test_diverged_plants_are_found_in_the_logged_states(f16, designs, draws, tmp
     comp = compare([path])
     d = comp.designs[0]
     np.testing.assert_array_equal(d.diverged, res.diverged)
-    st = d.summary['stability']
-    assert st['diverged_fraction'] == 1.0 and st['stable_fraction'] == 0.0
-    assert st['first_divergence_step'] == res.diverged_step.min()
-    assert np.all(np.isinf(d.cost)) and d.summary['cost']['mean'] == np.inf
+    st = d.summary.stability
+    assert st.diverged_fraction == 1.0 and st.stable_fraction == 0.0
+    assert st.first_divergence_step == res.diverged_step.min()
+    assert np.all(np.isinf(d.cost)) and d.summary.cost.mean == np.inf
     doc = comp.to_dict()
     assert doc['designs'][0]['cost']['mean'] is None  # JSON has no inf
     assert 'inf' in format_tables(comp)
@@ -434,16 +442,17 @@ def test_continuous_and_sampled_runs_side_by_side(f16, sampled_runs, runs, compa
     deltas, x0 = draws
     comp = compare([sampled_runs[k][0] for k in ('continuous', 'sampled', 'discrete')])
     cont, slow, disc = comp.designs
-    assert [d.summary['controller']['label'] for d in comp.designs] == [
+    assert [d.summary.controller.label for d in comp.designs] == [
         'continuous', 'ZOH T=0.4 s', 'ZOH T=0.4 s']
-    assert [d.summary['controller']['design'] for d in comp.designs] == [
+    assert [d.summary.controller.design for d in comp.designs] == [
         'continuous', 'continuous', 'discrete']
     assert comp.common_random_numbers is True
     # A run logged with controller_sample_time 0 reads as one without the key.
     legacy = by_label(comparison)['PC order 5']
-    for key, value in legacy.summary['stability'].items():
-        assert np.array_equal(cont.summary['stability'][key], value), key
-    assert cont.summary['cost']['mean'] == legacy.summary['cost']['mean']
+    for key in legacy.summary.stability.written_keys():
+        assert np.array_equal(cont.summary.stability.value_of(key),
+                              legacy.summary.stability.value_of(key)), key
+    assert cont.summary.cost.mean == legacy.summary.cost.mean
     # Sampled: the exponent of the sampled loop, against scipy plant by plant.
     K = slow.data.K
     for s in (0, 17, 123, 199):
@@ -452,10 +461,10 @@ def test_continuous_and_sampled_runs_side_by_side(f16, sampled_runs, runs, compa
         rho = np.abs(np.linalg.eigvals(Ad + Bd @ K)).max()
         assert slow.max_real_eig[s] == pytest.approx(np.log(rho) / ZOH_T, rel=1e-9, abs=1e-12)
     # The continuous gain's fast mode breaks near T = 0.32 s, at every Δ.
-    assert cont.summary['stability']['stable_fraction'] == 1.0
-    assert slow.summary['stability']['stable_fraction'] == 0.0
-    assert disc.summary['stability']['stable_fraction'] == 1.0
-    assert 'sampled with zero-order hold at T = 0.4 s' in slow.summary['stability']['method']
+    assert cont.summary.stability.stable_fraction == 1.0
+    assert slow.summary.stability.stable_fraction == 0.0
+    assert disc.summary.stability.stable_fraction == 1.0
+    assert 'sampled with zero-order hold at T = 0.4 s' in slow.summary.stability.method
     # The infinite-horizon cost of the sampled loop: x0'P x0, P = M'PM + Q_T with Q_T
     # integrated by quadrature (independent of the Van Loan exponential and the doubling).
     from scipy.integrate import quad_vec
@@ -472,13 +481,13 @@ def test_continuous_and_sampled_runs_side_by_side(f16, sampled_runs, runs, compa
         IK = np.vstack([np.eye(n), Kd])
         Ad, Bd = held_plant(A[0], B[0], ZOH_T)
         P = sla.solve_discrete_lyapunov((Ad + Bd @ Kd).T, IK.T @ G @ IK)
-        assert disc.summary['cost']['lyapunov_per_plant'][s] == pytest.approx(
+        assert disc.summary.cost.lyapunov_per_plant[s] == pytest.approx(
             x0[s] @ P @ x0[s], rel=1e-8)
-    assert np.all(np.isinf(slow.summary['cost']['lyapunov_per_plant'][slow.max_real_eig > 0]))
+    assert np.all(np.isinf(slow.summary.cost.lyapunov_per_plant[slow.max_real_eig > 0]))
     # Warnings say what the certificate is checked against.
     assert ('the certificate is of a continuous-time design; it is checked on the loop '
             'sampled at T = 0.4 s') in slow.warnings
-    assert 'M the loop sampled at T = 0.4 s' in slow.summary['certificate']['statement']
+    assert 'M the loop sampled at T = 0.4 s' in slow.summary.certificate.statement
     # The table: the controller of each run, within 100 columns.
     text = format_tables(comp)
     assert max(len(line) for line in text.splitlines()) <= 100
@@ -526,10 +535,10 @@ def test_a_sampled_certificate_and_cost_against_the_closed_form(tmp_path):
                               report=report, sample_time=T)
     d = compare([path]).designs[0]
     assert d.warnings == ()
-    cert = d.summary['certificate']
-    assert cert['plant_decay_rate_min'] == pytest.approx(rate, rel=1e-12)
-    assert cert['covered_fraction'] == 1.0 and cert['bound_holds_all'] is True
-    assert cert['bound_holds_covered'] is True and 'at the samples' in cert['statement']
+    cert = d.summary.certificate
+    assert cert.plant_decay_rate_min == pytest.approx(rate, rel=1e-12)
+    assert cert.covered_fraction == 1.0 and cert.bound_holds_all is True
+    assert cert.bound_holds_covered is True and 'at the samples' in cert.statement
     # Between the samples φ(τ)² lies above e^(−rate τ): the bound holds at the samples only.
     assert np.any(d.mean_square > d.bound * (1 + 1e-6))
     samples = np.arange(0, 401, 25)
@@ -539,7 +548,7 @@ def test_a_sampled_certificate_and_cost_against_the_closed_form(tmp_path):
 
     QT = quad(lambda tau: q * phi(tau) ** 2 + r * k * k, 0, T, epsabs=0, epsrel=1e-13)[0]
     exact = x0[:, 0] ** 2 * QT / (1 - rho ** 2)
-    np.testing.assert_allclose(d.summary['cost']['lyapunov_per_plant'], exact, rtol=1e-11)
+    np.testing.assert_allclose(d.summary.cost.lyapunov_per_plant, exact, rtol=1e-11)
     horizon = exact * (1 - rho ** 32)  # 4 s = 16 samples
     err = np.abs(d.cost / horizon - 1).max()
     assert err < 1e-5, err  # the trapezoid's error on x'Qx; u'Ru is summed exactly

@@ -16,7 +16,6 @@ samples ``t = jT``, where it is guaranteed (between them the held input may let
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -27,6 +26,7 @@ from pc_robust_ros.core.result_parts import CertifiedRegion
 
 from .metrics import plant_decay_rates
 from .run_data import RunData
+from .summary import CertificateCheck
 
 __all__ = ['check_certificate', 'CERTIFICATE_RTOL', 'BOUND_RTOL']
 
@@ -67,7 +67,7 @@ def _region_text(region: CertifiedRegion) -> str:
 
 def check_certificate(data: RunData, rep: SynthesisResult, t: FloatArray | None,
                       ms: FloatArray | None, warnings: list[str]
-                      ) -> tuple[dict[str, Any] | None, FloatArray | None, BoolArray | None,
+                      ) -> tuple[CertificateCheck | None, FloatArray | None, BoolArray | None,
                                  BoolArray | None]:
     """Return the certificate's figures, its bound on E‖x‖², and the plants it covers.
 
@@ -128,8 +128,8 @@ def check_certificate(data: RunData, rep: SynthesisResult, t: FloatArray | None,
             if not cert['bound_holds_covered']:
                 warnings.append(f'the certified bound fails on the plants it covers (max '
                                 f'E‖x‖²/bound = {r_c:.3g}): the certificate is wrong')
-    cert['statement'] = _certificate_statement(cert, region, data.samples)
-    return cert, bound, in_region, covered
+    statement = _certificate_statement(CertificateCheck.from_dict(cert), region, data.samples)
+    return CertificateCheck.from_dict({**cert, 'statement': statement}), bound, in_region, covered
 
 
 def _sample_instants(t: FloatArray, dt: float | None, T: float) -> Any:
@@ -140,32 +140,32 @@ def _sample_instants(t: FloatArray, dt: float | None, T: float) -> Any:
     return steps % max(1, round(T / dt)) == 0
 
 
-def _certificate_statement(cert: Mapping[str, Any], region: CertifiedRegion,
+def _certificate_statement(cert: CertificateCheck, region: CertifiedRegion,
                            S: int | None) -> str:
-    head = f'The certificate (P, α = {cert["alpha"]:.4g}, κ(P) = {cert["kappa"]:.3g}) '
+    head = f'The certificate (P, α = {cert.alpha:.4g}, κ(P) = {cert.kappa:.3g}) '
     if region.kind == 'sample':
         # No set of Δ is named: the certificate was measured on a seeded sample of plants.
         parts = [head + f'holds on a seeded sample of plants ({region.description})']
-        if cert.get('certified_mass') is not None:
-            parts[0] += f': on a fraction {cert["certified_mass"]:.4g} of them'
+        if cert.certified_mass is not None:
+            parts[0] += f': on a fraction {cert.certified_mass:.4g} of them'
     else:
         parts = [head + f'covers the Δ in {_region_text(region)}']
-        if cert.get('certified_mass') is not None:
-            parts[0] += f', of probability {cert["certified_mass"]:.4g}'
-    if cert.get('in_region_fraction') is not None:
-        parts.append(f'{100 * cert["in_region_fraction"]:.1f}% of the {S} plants of this run '
+        if cert.certified_mass is not None:
+            parts[0] += f', of probability {cert.certified_mass:.4g}'
+    if cert.in_region_fraction is not None:
+        parts.append(f'{100 * cert.in_region_fraction:.1f}% of the {S} plants of this run '
                      f'lie in it')
-    T = cert.get('sample_time') or 0.0
-    if cert.get('covered_fraction') is not None:
+    T = cert.sample_time or 0.0
+    if cert.covered_fraction is not None:
         rule = (f'MᵀPM ⪯ e^(−αT)P with M the loop sampled at T = {T:g} s' if T
                 else 'AᵀP + PA + αP ⪯ 0')
-        parts.append(f'{100 * cert["covered_fraction"]:.1f}% satisfy {rule}')
+        parts.append(f'{100 * cert.covered_fraction:.1f}% satisfy {rule}')
     at = ' at the samples' if T else ''
-    if cert.get('bound_holds_covered') is not None:
+    if cert.bound_holds_covered is not None:
         parts.append(f'the bound holds for the mean over those plants{at}' if
-                     cert['bound_holds_covered'] else f'the bound FAILS on those plants{at}')
-    if cert.get('bound_holds_all') is not None:
-        parts.append(('over all plants it holds' if cert['bound_holds_all'] else
+                     cert.bound_holds_covered else f'the bound FAILS on those plants{at}')
+    if cert.bound_holds_all is not None:
+        parts.append(('over all plants it holds' if cert.bound_holds_all else
                       'over all plants it does not hold') + at +
-                     f' (max E‖x‖²/bound = {cert["bound_max_ratio_all"]:.3g})')
+                     f' (max E‖x‖²/bound = {cert.bound_max_ratio_all:.3g})')
     return '; '.join(parts) + '.'

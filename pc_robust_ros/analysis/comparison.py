@@ -48,20 +48,8 @@ from numpy.typing import NDArray
 
 from pc_robust_ros.core.cost import cost_integral
 from pc_robust_ros.core.errors import PcRobustError
-from pc_robust_ros.core.names import Formulation, Method, Status
-from pc_robust_ros.core.record import (
-    Record,
-    boolean,
-    choice_of,
-    integer,
-    key,
-    number,
-    record_of,
-    text,
-    to_jsonable,
-)
+from pc_robust_ros.core.record import to_jsonable
 from pc_robust_ros.core.result import design_name
-from pc_robust_ros.core.result_parts import CertifiedRegion
 from pc_robust_ros.params import SIM_SETTINGS
 from pc_robust_ros.runs.report import SynthesisReport
 from pc_robust_ros.runs.simulation import controller_label
@@ -78,9 +66,18 @@ from .metrics import (
     stats,
 )
 from .run_data import CompareError, RunData, read_run
+from .summary import (
+    CertificateCheck,
+    Controller,
+    CostSummary,
+    DecayFit,
+    DesignSummary,
+    MeanSquare,
+    Stability,
+    SynthesisFigures,
+)
 
-__all__ = ['DesignResult', 'Comparison', 'SynthesisFigures', 'analyze_run', 'compare',
-           'design_label']
+__all__ = ['DesignResult', 'Comparison', 'analyze_run', 'compare', 'design_label']
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -130,7 +127,8 @@ class DesignResult:
     covered
         Which plants satisfy the decay inequality of the certificate (P, α).
     summary
-        Everything as plain JSON values (see :meth:`Comparison.to_dict`).
+        Everything found, typed (:class:`~.summary.DesignSummary`; as JSON values in
+        :meth:`Comparison.to_dict`).
     """
 
     label: str
@@ -143,89 +141,12 @@ class DesignResult:
     diverged: BoolArray | None
     in_region: BoolArray | None
     covered: BoolArray | None
-    summary: dict[str, Any]
+    summary: DesignSummary
 
     @property
     def warnings(self) -> tuple[str, ...]:
         """Return the design's warnings (reading and analysis)."""
-        return tuple(self.summary['warnings'])
-
-
-@dataclass(frozen=True, kw_only=True)
-class SynthesisFigures(Record):
-    """The synthesis figures of a run's report: one row of the Synthesis table.
-
-    The one flattening of a report into figures: ``compare.json`` writes it as a
-    design's ``synthesis``, the tables and plots read its attributes.
-
-    Attributes
-    ----------
-    method, order, samples, seed, status, solver, formulation
-        How the design was posed and solved.
-    trace_y, p_norm, alpha, solve_time_s, wall_time_s, n_variables
-        Its figures (``wall_time_s``: the node's).
-    lmi_size, block_count, points, hull_vertices
-        The LMI: rows as the paper writes it, blocks, points before and after reduction.
-    certified_mass, certified_region, scenario_epsilon, worst_case_gap
-        What it certifies.
-    expected_cost, expected_cost_method, robustly_stable, verified_max_real_eig,
-    verification_set
-        Its verification.
-    node, model_hash, sample_time, rho
-        Where it came from, and for a discrete-time design its period and decay factor.
-    """
-
-    method: Method | None = key(choice_of(Method))
-    order: int | None = key(integer)
-    samples: int | None = key(integer)
-    seed: int | None = key(integer)
-    status: Status | None = key(choice_of(Status))
-    solver: str | None = key(text)
-    formulation: Formulation | None = key(choice_of(Formulation))
-    trace_y: float | None = key(number)
-    p_norm: float | None = key(number)
-    alpha: float | None = key(number)
-    solve_time_s: float | None = key(number)
-    wall_time_s: float | None = key(number)
-    n_variables: int | None = key(integer)
-    lmi_size: int | None = key(integer)
-    block_count: int | None = key(integer)
-    points: int | None = key(integer)
-    hull_vertices: int | None = key(integer)
-    certified_mass: float | None = key(number)
-    certified_region: CertifiedRegion | None = key(record_of(CertifiedRegion))
-    scenario_epsilon: float | None = key(number)
-    worst_case_gap: float | None = key(number)
-    expected_cost: float | None = key(number)
-    expected_cost_method: str | None = key(text)
-    robustly_stable: bool | None = key(boolean)
-    verified_max_real_eig: float | None = key(number)
-    verification_set: str | None = key(text)
-    node: str | None = key(text)
-    model_hash: str | None = key(text)
-    sample_time: float | None = key(number)
-    rho: float | None = key(number)
-
-    @classmethod
-    def of(cls, report: SynthesisReport | None) -> SynthesisFigures | None:
-        """Return the figures of a report, or None when there is no report (or it is empty)."""
-        if not report:
-            return None
-        r = report.result
-        b, v = r.blocks, r.verification
-        return cls(
-            method=r.method, order=r.order, samples=r.samples, seed=r.seed, status=r.status,
-            solver=r.solver, formulation=r.formulation, trace_y=r.trace_y, p_norm=r.p_norm,
-            alpha=r.alpha, solve_time_s=r.solve_time_s, wall_time_s=report.wall_time_s,
-            n_variables=r.n_variables, lmi_size=b.lmi_size, block_count=b.count,
-            points=b.points, hull_vertices=b.hull_vertices, certified_mass=r.certified_mass,
-            certified_region=r.certified_region if 'certified_region' in r.written_keys()
-            else None,
-            scenario_epsilon=r.scenario_epsilon, worst_case_gap=r.worst_case_gap,
-            expected_cost=v.expected_cost, expected_cost_method=v.expected_cost_method,
-            robustly_stable=v.robustly_stable, verified_max_real_eig=v.max_real_eig,
-            verification_set=v.verification_set, node=report.node,
-            model_hash=report.model_hash, sample_time=r.sample_time, rho=r.rho)
+        return self.summary.warnings or ()
 
 
 def analyze_run(data: RunData, *, tail: float = DEFAULT_TAIL, label: str | None = None
@@ -247,18 +168,18 @@ def analyze_run(data: RunData, *, tail: float = DEFAULT_TAIL, label: str | None 
     """
     warnings = list(data.warnings)
     label = label or design_label(data.info, data.report, data.path.name)
-    summary = _run_summary(data, label)
     mre = _loop_exponents(data, warnings)
     diverged, div_step = _diverged(data)
-    summary['stability'] = _stability(data.sample_time, mre, diverged, div_step)
-    ms, summary['mean_square'] = _mean_square(data, warnings)
+    stability = _stability(data.sample_time, mre, diverged, div_step)
+    ms, mean_square = _mean_square(data, warnings)
     cert, bound, in_region, covered = _certificate(data, ms, warnings)
-    summary['certificate'] = cert
-    summary['decay'] = _decay(data.t, ms, tail, cert, mre)
+    decay = _decay(data.t, ms, tail, cert, mre)
     synthesis = SynthesisFigures.of(data.report)
-    cost, summary['cost'] = _cost(data, diverged, synthesis, warnings)
-    summary['synthesis'] = synthesis
-    summary['warnings'] = list(dict.fromkeys(warnings))
+    cost, cost_summary = _cost(data, diverged, synthesis, warnings)
+    summary = DesignSummary(
+        **_run_summary(data, label), stability=stability, mean_square=mean_square,
+        certificate=cert, decay=decay, cost=cost_summary, synthesis=synthesis,
+        warnings=tuple(dict.fromkeys(warnings)))
     return DesignResult(label, data, data.t, ms, bound, cost, mre, diverged, in_region, covered,
                         summary)
 
@@ -275,10 +196,10 @@ def _run_summary(data: RunData, label: str) -> dict[str, Any]:
         'seed': data.info.get('seed'), 'gain_topic': data.info.get('gain_topic'),
         'report_topic': data.info.get('report_topic'), 'has_report': data.report is not None,
         'K': data.K,
-        'controller': {'label': controller_label(data.sample_time),
-                       'sample_time': data.sample_time,
-                       'design_sample_time': data.design_sample_time,
-                       'design': 'discrete' if data.design_sample_time else 'continuous'},
+        'controller': Controller(label=controller_label(data.sample_time),
+                                 sample_time=data.sample_time,
+                                 design_sample_time=data.design_sample_time,
+                                 design='discrete' if data.design_sample_time else 'continuous'),
     }
 
 
@@ -308,27 +229,26 @@ def _diverged(data: RunData) -> tuple[BoolArray | None, Any]:
 
 
 def _stability(T: float, mre: FloatArray | None, diverged: BoolArray | None, div_step: Any
-               ) -> dict[str, Any]:
+               ) -> Stability:
     """Return the stable and diverged fractions and the spread of the loop exponents."""
-    return {
-        'stable_fraction': float(np.mean(mre < 0)) if mre is not None else None,
-        'stable_count': int(np.sum(mre < 0)) if mre is not None else None,
-        'diverged_fraction': float(diverged.mean()) if diverged is not None else None,
-        'diverged_count': int(diverged.sum()) if diverged is not None else None,
-        'first_divergence_step': (int(div_step[div_step >= 0].min())
-                                  if div_step is not None and (div_step >= 0).any() else None),
-        'max_real_eig': mre,
-        'max_real_eig_max': float(mre.max()) if mre is not None else None,
-        'max_real_eig_min': float(mre.min()) if mre is not None else None,
-        'max_real_eig_p50': quantile(mre, 0.5) if mre is not None else None,
-        'method': ('max Re eig(A(Δ_s) + B(Δ_s) K) < 0' if not T else
-                   f'ln ρ(Φ_T + Γ_T K) / T < 0, the loop sampled with zero-order hold at '
-                   f'T = {T:g} s') + ', from the model record, the logged Δ draws and the gain',
-    }
+    return Stability(
+        stable_fraction=float(np.mean(mre < 0)) if mre is not None else None,
+        stable_count=int(np.sum(mre < 0)) if mre is not None else None,
+        diverged_fraction=float(diverged.mean()) if diverged is not None else None,
+        diverged_count=int(diverged.sum()) if diverged is not None else None,
+        first_divergence_step=(int(div_step[div_step >= 0].min())
+                               if div_step is not None and (div_step >= 0).any() else None),
+        max_real_eig=mre,
+        max_real_eig_max=float(mre.max()) if mre is not None else None,
+        max_real_eig_min=float(mre.min()) if mre is not None else None,
+        max_real_eig_p50=quantile(mre, 0.5) if mre is not None else None,
+        method=('max Re eig(A(Δ_s) + B(Δ_s) K) < 0' if not T else
+                f'ln ρ(Φ_T + Γ_T K) / T < 0, the loop sampled with zero-order hold at '
+                f'T = {T:g} s') + ', from the model record, the logged Δ draws and the gain')
 
 
 def _mean_square(data: RunData, warnings: list[str]
-                 ) -> tuple[FloatArray | None, dict[str, Any] | None]:
+                 ) -> tuple[FloatArray | None, MeanSquare | None]:
     """Return E‖x‖² over time, checked against the simulator's own mean_square topic."""
     X, X0 = data.x, data.x0
     if X is None:
@@ -345,13 +265,14 @@ def _mean_square(data: RunData, warnings: list[str]
             if diff > MEAN_SQUARE_RTOL:
                 warnings.append(f'E‖x‖² from the states differs from the logged '
                                 f'mean_square by {diff:.3g} (relative)')
-    return ms, {'t': data.t, 'value': ms, 'initial': float(ms[0]) if X0 is not None else None,
-                'final': float(ms[-1]), 'logged_max_rel_diff': diff,
-                'logged_count': None if logged is None else len(logged)}
+    return ms, MeanSquare(t=data.t, value=ms,
+                          initial=float(ms[0]) if X0 is not None else None,
+                          final=float(ms[-1]), logged_max_rel_diff=diff,
+                          logged_count=None if logged is None else len(logged))
 
 
 def _certificate(data: RunData, ms: FloatArray | None, warnings: list[str]
-                 ) -> tuple[dict[str, Any] | None, FloatArray | None, BoolArray | None,
+                 ) -> tuple[CertificateCheck | None, FloatArray | None, BoolArray | None,
                             BoolArray | None]:
     """Return the certificate's figures, its bound κ(P) E‖x0‖² e^(−αt), and the plants it covers."""
     report = data.report
@@ -368,22 +289,22 @@ def _certificate(data: RunData, ms: FloatArray | None, warnings: list[str]
 
 
 def _decay(t: FloatArray | None, ms: FloatArray | None, tail: float,
-           cert: Mapping[str, Any] | None, mre: FloatArray | None) -> dict[str, Any] | None:
+           cert: CertificateCheck | None, mre: FloatArray | None) -> DecayFit | None:
     """Return the decay rate of E‖x‖² fitted on the tail, against the certified α."""
     if ms is None or t is None:
         return None
     fit = fit_decay_rate(t, ms, tail)
     if cert is not None and fit['rate'] is not None:
-        fit['certified_alpha'] = cert['alpha']
-        fit['exceeds_alpha'] = bool(fit['rate'] >= cert['alpha'])
+        fit['certified_alpha'] = cert.alpha
+        fit['exceeds_alpha'] = bool(fit['rate'] >= cert.alpha)
     if mre is not None:
         # As t -> infinity the mean is dominated by the slowest plant: rate 2 |max Re λ|.
         fit['slowest_plant_rate'] = float(-2 * mre.max())
-    return fit
+    return DecayFit.from_dict(fit)
 
 
 def _cost(data: RunData, diverged: BoolArray | None, synthesis: SynthesisFigures | None,
-          warnings: list[str]) -> tuple[FloatArray | None, dict[str, Any] | None]:
+          warnings: list[str]) -> tuple[FloatArray | None, CostSummary | None]:
     """Return each plant's cost over the logged horizon, and its summary and references."""
     model, K, D, X0, X, t, T = (data.model, data.K, data.deltas, data.x0, data.x, data.t,
                                 data.sample_time)
@@ -418,7 +339,7 @@ def _cost(data: RunData, diverged: BoolArray | None, synthesis: SynthesisFigures
         + (f' of the loop sampled at T = {T:g} s, input held' if T else '') + '); '
         'expected_cost_report: E[tr P_Δ(K)] of the report, equal to E[x0ᵀP_Δx0] when '
         'E[x0x0ᵀ] = I')
-    return cost, out
+    return cost, CostSummary.from_dict(out)
 
 
 @dataclass(frozen=True)
@@ -466,8 +387,8 @@ class Comparison:
         """
         designs = []
         for d in self.designs:
-            s = dict(d.summary)
-            if s.get('certificate') is not None:
+            s = d.summary.to_dict()
+            if d.summary.certificate is not None:
                 s['certificate'] = {**s['certificate'], 'bound': d.bound}
             designs.append(s)
         return to_jsonable({
@@ -545,8 +466,8 @@ def compare(paths: Iterable[str | os.PathLike[str]], *, tail: float = DEFAULT_TA
             crn = False
     if len(runs) < 2:
         crn = None
-    horizons = {round(d.summary['horizon_s'], 9) for d in designs
-                if d.summary['horizon_s'] is not None}
+    horizons = {round(d.summary.horizon_s, 9) for d in designs
+                if d.summary.horizon_s is not None}
     if len(horizons) > 1:
         warnings.append(f'the horizons differ ({", ".join(f"{h:g} s" for h in sorted(horizons))})'
                         ': the costs are over different times')

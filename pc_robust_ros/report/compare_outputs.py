@@ -10,7 +10,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from pc_robust_ros.analysis.comparison import Comparison
+from pc_robust_ros.analysis.comparison import Comparison, DesignResult
 from pc_robust_ros.core.result import to_jsonable
 
 from .compare_plots import PLOT_NAMES, plot_comparison
@@ -44,6 +44,12 @@ def _csv_text(rows: list[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
+def _sample_time(d: DesignResult) -> float:
+    """Return the period a design's gain ran at (0: continuous)."""
+    c = d.summary.controller
+    return (c.sample_time if c is not None else None) or 0.0
+
+
 def _report_md(comp: Comparison, plots: Mapping[str, Path], warnings: Sequence[str]) -> str:
     hashes = ', '.join(comp.model_hashes) or 'unknown'
     lines = [f'# Design comparison: model {hashes}', '']
@@ -51,9 +57,9 @@ def _report_md(comp: Comparison, plots: Mapping[str, Path], warnings: Sequence[s
     lines.append('|:---|:---|---:|---:|---:|')
     for d in comp.designs:
         s = d.summary
-        lines.append(f'| {d.label} | `{s["path"]}` | {s["samples"]} | {s["dt"]} | '
-                     f'{s["steps_read"]} of {s["steps_expected"]}'
-                     f'{" (cut off)" if s["truncated"] else ""} |')
+        lines.append(f'| {d.label} | `{s.path}` | {s.samples} | {s.dt} | '
+                     f'{s.steps_read} of {s.steps_expected}'
+                     f'{" (cut off)" if s.truncated else ""} |')
     lines.append('')
     crn = {True: 'yes: every run simulated the same model on the same Δ draws and initial '
                  'states.',
@@ -69,35 +75,34 @@ def _report_md(comp: Comparison, plots: Mapping[str, Path], warnings: Sequence[s
         lines += [f'## {heading}', '', title, '', md_table(head, rows), '']
     lines += ['## Certificates', '']
     for d in comp.designs:
-        c = d.summary['certificate']
-        lines.append(f'- **{d.label}**: ' + (c['statement'] if c else
+        c = d.summary.certificate
+        lines.append(f'- **{d.label}**: ' + (c.statement if c else
                                               'no certificate (no report with P and α).'))
     lines += ['', 'The bound is the seed paper\'s EMS bound E‖x‖² ≤ κ(P) E‖x0‖² e^(−αt), '
               'κ(P) = λ_max(P)/λ_min(P). It is guaranteed for plants whose closed loop '
               'satisfies AᵀP + PA + αP ⪯ 0, which every Δ of the certified region does; a '
               'sample plant outside the region may break it, so the bound need not hold '
               'for the mean over all plants.', '']
-    if any((d.summary.get('controller') or {}).get('sample_time') for d in comp.designs):
+    if any(_sample_time(d) for d in comp.designs):
         lines += ['For a gain sampled with zero-order hold at T, the rule is MᵀPM ⪯ e^(−αT)P '
                   'for the sampled loop M = Φ_T + Γ_T K, and the bound is guaranteed at the '
                   'samples t = jT (between them the held input may let ‖x‖ rise above it).',
                   '']
     lines += ['## Decay rate', '']
     for d in comp.designs:
-        f = d.summary['decay']
-        if not f or f['rate'] is None:
+        f = d.summary.decay
+        if not f or f.rate is None:
             lines.append(f'- **{d.label}**: no fit (too few positive values of E‖x‖²).')
             continue
-        alpha = f.get('certified_alpha')
-        vs = (f'; certified α = {alpha:.4g} /s ({"met" if f["exceeds_alpha"] else "NOT met"})'
+        alpha = f.certified_alpha
+        vs = (f'; certified α = {alpha:.4g} /s ({"met" if f.exceeds_alpha else "NOT met"})'
               if alpha is not None else '')
-        sampled = (d.summary.get('controller') or {}).get('sample_time')
-        slow = (f'; slowest plant 2|{"ln ρ / T" if sampled else "max Re λ"}| = '
-                f'{f["slowest_plant_rate"]:.4g} /s'
-                if f.get('slowest_plant_rate') is not None else '')
-        lines.append(f'- **{d.label}**: fitted rate {f["rate"]:.4g} /s, least squares on '
-                     f'log E‖x‖² over t in [{f["t_start"]:g}, {f["t_end"]:g}] s '
-                     f'({f["points"]} points, rms residual {f["rms_residual"]:.2g}){vs}{slow}.')
+        slow = (f'; slowest plant 2|{"ln ρ / T" if _sample_time(d) else "max Re λ"}| = '
+                f'{f.slowest_plant_rate:.4g} /s'
+                if f.slowest_plant_rate is not None else '')
+        lines.append(f'- **{d.label}**: fitted rate {f.rate:.4g} /s, least squares on '
+                     f'log E‖x‖² over t in [{f.t_start:g}, {f.t_end:g}] s '
+                     f'({f.points} points, rms residual {f.rms_residual:.2g}){vs}{slow}.')
     lines.append('')
     if plots:
         lines += ['## Plots', '']

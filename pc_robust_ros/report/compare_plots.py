@@ -45,13 +45,19 @@ def _colors(designs: Sequence[DesignResult]) -> list[str]:
     out = []
     others = iter(_OTHER_COLORS * (1 + len(designs) // len(_OTHER_COLORS)))
     for d in designs:
-        y = d.summary['synthesis']
+        y = d.summary.synthesis
         c = _METHOD_COLORS.get(str(None if y is None else y.method))
         if c is None or c in used:
             c = next(x for x in others if x not in used)
         used.add(c)
         out.append(c)
     return out
+
+
+def _sample_time(d: DesignResult) -> float:
+    """Return the period a design's gain ran at (0: continuous)."""
+    c = d.summary.controller
+    return (c.sample_time if c is not None else None) or 0.0
 
 
 def _title(comp: Comparison, what: str) -> str:
@@ -76,15 +82,15 @@ def _plot_mean_square(comp: Comparison, colors: list[str], path: Path) -> Path |
         ax.plot(d.t, d.mean_square, color=c, lw=lw)
         text = [f'{d.label} ({d.data.samples} plants'
                 + (', cut off)' if d.data.truncated else ')')]
-        fit = d.summary['decay']
-        if fit and fit['rate'] is not None:
-            tt = np.linspace(fit['t_start'], fit['t_end'], 20)
-            ax.plot(tt, np.exp(fit['intercept'] - fit['rate'] * tt), color=c, ls=':', lw=2.5)
-            text.append(f'fitted rate {fit["rate"]:.3g} /s')
+        fit = d.summary.decay
+        if fit and fit.rate is not None:
+            tt = np.linspace(fit.t_start, fit.t_end, 20)
+            ax.plot(tt, np.exp(fit.intercept - fit.rate * tt), color=c, ls=':', lw=2.5)
+            text.append(f'fitted rate {fit.rate:.3g} /s')
         if d.bound is not None:
-            cert = d.summary['certificate']
+            cert = d.summary.certificate
             ax.plot(d.t, d.bound, color=c, ls='--', lw=1.4)
-            text.append(f'α = {cert["alpha"]:.3g} /s, κ(P) = {cert["kappa"]:.2g}')
+            text.append(f'α = {cert.alpha:.3g} /s, κ(P) = {cert.kappa:.2g}')
         handles.append(Line2D([], [], color=c, lw=lw, label='\n   '.join(text)))
     ax.set_yscale('log')
     ax.set_xlabel('time t [s]')
@@ -117,7 +123,7 @@ def _cost_panel(ax: Any, drawn: list[tuple[DesignResult, str]], title: str) -> N
         fin = d.cost[np.isfinite(d.cost)]
         n_inf = int((~np.isfinite(d.cost)).sum())
         extra = f', {n_inf} diverged (inf) not shown' if n_inf else ''
-        mean = d.summary['cost']['mean']
+        mean = d.summary.cost.mean
         mean_txt = f', mean {mean:.4g}' if mean is not None and math.isfinite(mean) else ''
         ax.hist(fin, bins=bins, histtype='step', lw=1.8, color=c,
                 label=f'{d.label} ({fin.size} plants{extra}{mean_txt})')
@@ -144,7 +150,7 @@ def _plot_cost(comp: Comparison, colors: list[str], path: Path) -> Path | None:
     zoom = len(near) < len(drawn)
     fig = Figure(figsize=(13, 9 if zoom else 5.5), layout='constrained')
     axes = fig.subplots(2 if zoom else 1, 1, squeeze=False)[:, 0]
-    T = {round(d.summary['horizon_s'], 9) for d, _ in drawn}
+    T = {round(d.summary.horizon_s, 9) for d, _ in drawn}
     horizon = f'T = {T.pop():g} s' if len(T) == 1 else 'T = each run\'s horizon'
     _cost_panel(axes[0], drawn, 'All designs (dashed: mean)')
     if zoom:
@@ -171,10 +177,10 @@ def _plot_eigenvalues(comp: Comparison, colors: list[str], path: Path) -> Path |
     fig = Figure(figsize=(12 if one_d else 8, 1.3 + 2.1 * len(drawn)), layout='constrained')
     axes = fig.subplots(len(drawn), cols, squeeze=False)
     name = next((d.data.model.names[0] for d, _ in drawn if d.data.model is not None), 'Δ')
-    sampled = any((d.summary.get('controller') or {}).get('sample_time') for d, _ in drawn)
+    sampled = any(_sample_time(d) for d, _ in drawn)
     for i, (d, c) in enumerate(drawn):
         mre = d.max_real_eig
-        stability = d.summary['stability']
+        stability = d.summary.stability
         ax = axes[i, 0]
         ax.hist(mre, bins=30, color=c, alpha=0.75)
         ax.xaxis.set_major_locator(MaxNLocator(7))
@@ -183,9 +189,9 @@ def _plot_eigenvalues(comp: Comparison, colors: list[str], path: Path) -> Path |
         if lo - 3 * pad <= 0 <= hi + 3 * pad:
             ax.axvline(0, color='k', ls='--', lw=1, label='stability boundary')
             ax.legend(fontsize=7, loc='upper left')
-        T = (d.summary.get('controller') or {}).get('sample_time')
+        T = _sample_time(d)
         what = f'ln ρ / T (ZOH T={T:g} s)' if T else 'max Re λ'
-        ax.set_title(f'{d.label}: {100 * stability["stable_fraction"]:.1f}% of {mre.size} plants '
+        ax.set_title(f'{d.label}: {100 * stability.stable_fraction:.1f}% of {mre.size} plants '
                      f'stable; {what} in [{lo:.4g}, {hi:.4g}]', fontsize=9, color=c)
         ax.set_ylabel('plants')
         ax.grid(True, alpha=0.3)
@@ -198,8 +204,8 @@ def _plot_eigenvalues(comp: Comparison, colors: list[str], path: Path) -> Path |
             delta = d.data.deltas[:, 0]
             order = np.argsort(delta)
             ax2.plot(delta[order], mre[order], color=c, lw=1.5, marker='.', ms=3)
-            cert = d.summary['certificate']
-            region = cert['certified_region'] if cert else None
+            cert = d.summary.certificate
+            region = cert.certified_region if cert else None
             try:
                 blo, bhi = (float(b) for b in region.bounds[0])  # type: ignore[union-attr]
             except (AttributeError, TypeError, ValueError, IndexError):
@@ -249,8 +255,8 @@ def _plot_mass(comp: Comparison, colors: list[str], path: Path) -> Path | None:
         return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
     drawn = [(d, c) for d, c in zip(comp.designs, colors, strict=True)
-             if d.summary['synthesis'] and number(d.summary['synthesis'].certified_mass)
-             and number(d.summary['synthesis'].lmi_size) and d.summary['synthesis'].lmi_size > 0]
+             if d.summary.synthesis and number(d.summary.synthesis.certified_mass)
+             and number(d.summary.synthesis.lmi_size) and d.summary.synthesis.lmi_size > 0]
     if not drawn:
         return None
     fig = Figure(figsize=(9, 5.5), layout='constrained')
@@ -262,7 +268,7 @@ def _plot_mass(comp: Comparison, colors: list[str], path: Path) -> Path | None:
     markers = {Method.PC: 'o', Method.MC: 's', Method.WORST_CASE: 'D'}
     names: dict[tuple[int, float], tuple[list[str], str]] = {}
     for d, c in drawn:
-        y = d.summary['synthesis']
+        y = d.summary.synthesis
         ax.scatter([y.lmi_size], [y.certified_mass], s=70, color=c, zorder=3,
                    marker=markers.get(y.method, '^'), edgecolors='k',
                    label=f'{d.label}: mass {y.certified_mass:.4f}, {y.lmi_size} rows')

@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from pc_robust_ros.analysis.comparison import Comparison, SynthesisFigures
+from pc_robust_ros.analysis.comparison import Comparison
+from pc_robust_ros.analysis.summary import DesignSummary, SynthesisFigures
 
 __all__ = ['format_tables', 'tables', 'text_table', 'md_table', 'csv_rows', 'controller',
            'CSV_COLUMNS', 'TEXT_WIDTH']
@@ -38,16 +39,16 @@ def _name(label: str, width: int = 18) -> str:
     return label if len(label) <= width else label[:width - 1] + '…'
 
 
-def controller(summary: dict[str, Any]) -> str:
+def controller(summary: DesignSummary) -> str:
     """Return how a design's gain ran: ``continuous`` or ``ZOH T=0.4 s``."""
-    return (summary.get('controller') or {}).get('label') or 'continuous'
+    c = summary.controller
+    return (c.label if c is not None else None) or 'continuous'
 
 
 def _sampled(comp: Comparison) -> bool:
     """Return whether a run's gain was sampled, or a design is discrete-time."""
-    return any((d.summary.get('controller') or {}).get('sample_time')
-               or (d.summary.get('controller') or {}).get('design_sample_time')
-               for d in comp.designs)
+    return any(c is not None and (c.sample_time or c.design_sample_time)
+               for c in (d.summary.controller for d in comp.designs))
 
 
 def _rows_controllers(comp: Comparison) -> tuple[list[str], list[list[str]]]:
@@ -56,11 +57,11 @@ def _rows_controllers(comp: Comparison) -> tuple[list[str], list[list[str]]]:
     rows = []
     for d in comp.designs:
         s = d.summary
-        stab, ms, c = s['stability'], s['mean_square'], s['cost'] or {}
-        kind = (s.get('controller') or {}).get('design') or 'continuous'
-        rows.append([_name(d.label), controller(s), kind, _pct(stab['stable_fraction']),
-                     _pct(stab['diverged_fraction']), _g(ms and ms['final'], '.3e'),
-                     _g(c.get('mean')), _g(c.get('lyapunov_mean'))])
+        stab, ms, c = s.stability, s.mean_square, s.cost
+        kind = (s.controller.design if s.controller is not None else None) or 'continuous'
+        rows.append([_name(d.label), controller(s), kind, _pct(stab.stable_fraction),
+                     _pct(stab.diverged_fraction), _g(ms and ms.final, '.3e'),
+                     _g(c and c.mean), _g(c and c.lyapunov_mean)])
     return head, rows
 
 
@@ -70,14 +71,14 @@ def _rows_simulation(comp: Comparison) -> tuple[list[str], list[list[str]]]:
     rows = []
     for d in comp.designs:
         s = d.summary
-        stab, ms, fit, cert = s['stability'], s['mean_square'], s['decay'], s['certificate']
-        steps = f'{s["steps_read"]}/{s["steps_expected"] if s["steps_expected"] else "?"}'
-        if s['truncated']:
+        stab, ms, fit, cert = s.stability, s.mean_square, s.decay, s.certificate
+        steps = f'{s.steps_read}/{s.steps_expected if s.steps_expected else "?"}'
+        if s.truncated:
             steps += '!'
-        rows.append([_name(d.label), _g(s['samples'], 'd'), _pct(stab['stable_fraction']),
-                     _pct(stab['diverged_fraction']), steps, _g(ms and ms['initial']),
-                     _g(ms and ms['final'], '.3e'), _g(fit and fit['rate'], '.4f'),
-                     _g(cert and cert['alpha'], '.4f')])
+        rows.append([_name(d.label), _g(s.samples, 'd'), _pct(stab.stable_fraction),
+                     _pct(stab.diverged_fraction), steps, _g(ms and ms.initial),
+                     _g(ms and ms.final, '.3e'), _g(fit and fit.rate, '.4f'),
+                     _g(cert and cert.alpha, '.4f')])
     return head, rows
 
 
@@ -85,10 +86,9 @@ def _rows_cost(comp: Comparison) -> tuple[list[str], list[list[str]]]:
     head = ['design', 'mean', 'p50', 'p95', 'p99', 'worst', "x0'P x0", 'E[tr P]']
     rows = []
     for d in comp.designs:
-        c = d.summary['cost'] or {}
-        rows.append([_name(d.label), *(_g(c.get(k)) for k in ('mean', 'p50', 'p95', 'p99',
-                                                               'worst', 'lyapunov_mean',
-                                                               'expected_cost_report'))])
+        c = d.summary.cost
+        rows.append([_name(d.label), *(_g(c and getattr(c, k)) for k in (
+            'mean', 'p50', 'p95', 'p99', 'worst', 'lyapunov_mean', 'expected_cost_report'))])
     return head, rows
 
 
@@ -97,7 +97,7 @@ def _rows_synthesis(comp: Comparison) -> tuple[list[str], list[list[str]]]:
             'scen. ε', 'wc gap']
     rows = []
     for d in comp.designs:
-        y = d.summary['synthesis']
+        y = d.summary.synthesis
         if y is None:
             rows.append([_name(d.label), 'no report'] + ['-'] * 7)
             continue
@@ -138,7 +138,7 @@ def tables(comp: Comparison) -> list[tuple[str, str, list[str], list[list[str]]]
     Simulation, Cost and Synthesis; when a gain ran sampled or a design is
     discrete-time, first a Controllers table that sets them side by side.
     """
-    horizon = {d.summary['horizon_s'] for d in comp.designs if d.summary['horizon_s']}
+    horizon = {d.summary.horizon_s for d in comp.designs if d.summary.horizon_s}
     T = f'T = {max(horizon):g} s' if len(horizon) == 1 else 'T = each run\'s horizon'
     crn = {True: 'common Δ and x0', False: 'NOT common random numbers',
            None: 'common random numbers unknown'}[comp.common_random_numbers]
@@ -184,13 +184,13 @@ def format_tables(comp: Comparison) -> str:
         out.append('')
         out.extend(textwrap.wrap(title, TEXT_WIDTH))
         out.append(text_table(head, rows))
-    certs = [(d.label, d.summary['certificate']) for d in comp.designs
-             if d.summary['certificate']]
+    certs = [(d.label, d.summary.certificate) for d in comp.designs
+             if d.summary.certificate]
     if certs:
         out.append('')
         out.append('Certificates:')
         for lab, c in certs:
-            out.extend(textwrap.wrap(f'{lab}: {c["statement"]}', TEXT_WIDTH,
+            out.extend(textwrap.wrap(f'{lab}: {c.statement}', TEXT_WIDTH,
                                      initial_indent='  ', subsequent_indent='    '))
     return '\n'.join(out)
 
@@ -227,38 +227,37 @@ def _synthesis_columns(y: SynthesisFigures | None) -> dict[str, Any]:
 
 def csv_rows(comp: Comparison) -> list[dict[str, Any]]:
     """Return one flat row per design, with the keys :data:`CSV_COLUMNS`."""
-    rows = []
-    for d in comp.designs:
-        s = d.summary
-        stab, ms, fit = s['stability'], s['mean_square'] or {}, s['decay'] or {}
-        cert, cost, y = s['certificate'] or {}, s['cost'] or {}, s['synthesis']
-        row = {
-            'label': d.label, 'design': s['design'], 'run_id': s['run_id'], 'path': s['path'],
-            'model_hash': s['model_hash'], 'samples': s['samples'], 'dt': s['dt'],
-            'controller': controller(s),
-            'controller_sample_time': (s.get('controller') or {}).get('sample_time', 0.0),
-            'design_sample_time': (s.get('controller') or {}).get('design_sample_time', 0.0),
-            'steps_read': s['steps_read'], 'steps_expected': s['steps_expected'],
-            'truncated': s['truncated'], 'horizon_s': s['horizon_s'],
-            'stable_fraction': stab['stable_fraction'],
-            'diverged_fraction': stab['diverged_fraction'],
-            'max_real_eig_max': stab['max_real_eig_max'],
-            'mean_square_initial': ms.get('initial'), 'mean_square_final': ms.get('final'),
-            'fitted_decay_rate': fit.get('rate'), 'fit_t_start': fit.get('t_start'),
-            'fit_t_end': fit.get('t_end'), 'slowest_plant_rate': fit.get('slowest_plant_rate'),
-            'certified_alpha': cert.get('alpha'), 'kappa_p': cert.get('kappa'),
-            'in_region_fraction': cert.get('in_region_fraction'),
-            'covered_fraction': cert.get('covered_fraction'),
-            'bound_holds_covered': cert.get('bound_holds_covered'),
-            'bound_holds_all': cert.get('bound_holds_all'),
-            'bound_max_ratio_all': cert.get('bound_max_ratio_all'),
-            'cost_mean': cost.get('mean'), 'cost_std': cost.get('std'),
-            'cost_p50': cost.get('p50'), 'cost_p95': cost.get('p95'),
-            'cost_p99': cost.get('p99'), 'cost_worst': cost.get('worst'),
-            'cost_infinite_count': cost.get('infinite_count'),
-            'lyapunov_cost_mean': cost.get('lyapunov_mean'),
-            **_synthesis_columns(y),
-            'warnings': ' | '.join(s['warnings']),
-        }
-        rows.append(row)
-    return rows
+    return [_csv_row(d.label, d.summary) for d in comp.designs]
+
+
+def _csv_row(label: str, s: DesignSummary) -> dict[str, Any]:
+    stab, ms, fit, cert, cost = s.stability, s.mean_square, s.decay, s.certificate, s.cost
+    c = s.controller
+    return {
+        'label': label, 'design': s.design, 'run_id': s.run_id, 'path': s.path,
+        'model_hash': s.model_hash, 'samples': s.samples, 'dt': s.dt,
+        'controller': controller(s),
+        'controller_sample_time': 0.0 if c is None else c.sample_time,
+        'design_sample_time': 0.0 if c is None else c.design_sample_time,
+        'steps_read': s.steps_read, 'steps_expected': s.steps_expected,
+        'truncated': s.truncated, 'horizon_s': s.horizon_s,
+        'stable_fraction': stab.stable_fraction,
+        'diverged_fraction': stab.diverged_fraction,
+        'max_real_eig_max': stab.max_real_eig_max,
+        'mean_square_initial': ms and ms.initial, 'mean_square_final': ms and ms.final,
+        'fitted_decay_rate': fit and fit.rate, 'fit_t_start': fit and fit.t_start,
+        'fit_t_end': fit and fit.t_end, 'slowest_plant_rate': fit and fit.slowest_plant_rate,
+        'certified_alpha': cert and cert.alpha, 'kappa_p': cert and cert.kappa,
+        'in_region_fraction': cert and cert.in_region_fraction,
+        'covered_fraction': cert and cert.covered_fraction,
+        'bound_holds_covered': cert and cert.bound_holds_covered,
+        'bound_holds_all': cert and cert.bound_holds_all,
+        'bound_max_ratio_all': cert and cert.bound_max_ratio_all,
+        'cost_mean': cost and cost.mean, 'cost_std': cost and cost.std,
+        'cost_p50': cost and cost.p50, 'cost_p95': cost and cost.p95,
+        'cost_p99': cost and cost.p99, 'cost_worst': cost and cost.worst,
+        'cost_infinite_count': cost and cost.infinite_count,
+        'lyapunov_cost_mean': cost and cost.lyapunov_mean,
+        **_synthesis_columns(s.synthesis),
+        'warnings': ' | '.join(s.warnings or ()),
+    }

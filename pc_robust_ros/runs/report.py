@@ -119,5 +119,5 @@ class SynthesisReport(Record):
     def to_dict(self) -> dict[str, Any]:
         """Return the report as plain JSON values, as the node publishes it."""
         result = self.result.to_dict()
-        return {k: result[k] if k in RESULT_KEYS else to_jsonable(self.value(k))
+        return {k: result[k] if k in RESULT_KEYS else to_jsonable(self.value_of(k))
                 for k in self.written_keys()}
