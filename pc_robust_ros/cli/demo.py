@@ -131,76 +131,21 @@ def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float 
     stamp = time.strftime('%Y_%m_%d-%H_%M_%S')
     work = runs_dir / f'demo_{stamp}'
     work.mkdir(parents=True, exist_ok=True)
-    print(f'== pc-robust demo: {model.source.get("model.description") or "model"} '
-          f'({params_file}, model {model.hash}) ==')
-    print(f'   {model.n} states, {model.m} inputs, random parameters: '
-          + ', '.join(f'{p.name} ~ {p.density.spec()}' for p in model.parameters))
-    print(f'starting {", ".join(DESIGNS)} and {_SIM} on ROS domain {env["ROS_DOMAIN_ID"]} '
-          f'(loopback); node logs in {work}')
+    _announce(model, params_file, env, work)
     before = {p.name for p in runs_dir.glob('*')}
     procs = _Processes(work, env)
     import rclpy
-    from std_msgs.msg import Float64MultiArray
-    from std_srvs.srv import Trigger
-
-    from pc_robust_ros.nodes.messages import LATCHED, msg_to_matrix
 
     rclpy.init()
     node = rclpy.create_node('pc_robust_demo')
     try:
-        for name in DESIGNS:
-            procs.start(name, 'synthesis_node', ['--ros-args', *files, '-r', f'__node:={name}'])
-        # As fast as it can (a node's default is real time, for ros2 topic hz and echo).
-        for sim in (_SIM, _SIM_ZOH):
-            procs.start(sim, 'f16_sim_node', ['--ros-args', *files, '-r', f'__node:={sim}',
-                                              '-p', f'{sim}:log_dir:={runs_dir}', '-p',
-                                              f'{sim}:real_time_factor:=0.0'])
-        clients = {name: node.create_client(Trigger, f'/{name}/synthesize') for name in DESIGNS}
-        gains: dict[str, Any] = {}
-        for name in DESIGNS:
-            node.create_subscription(Float64MultiArray, f'/{name}/gain',
-                                     lambda msg, n=name: gains.__setitem__(n, msg), LATCHED)
-        for name, cli in clients.items():
-            end = time.monotonic() + 60
-            while not cli.wait_for_service(timeout_sec=0.5):
-                procs.check()
-                if time.monotonic() > end:
-                    raise DemoError(f'/{name}/synthesize did not appear within 60 s')
-        time.sleep(1.0)  # let the simulator's subscriptions match the gain topics
-        print('synthesis over ROS (std_srvs/Trigger on ~/synthesize):')
-        for name, cli in clients.items():
-            fut = cli.call_async(Trigger.Request())
-            end = time.monotonic() + 120
-            while not fut.done():
-                rclpy.spin_once(node, timeout_sec=0.1)
-                procs.check()
-                if time.monotonic() > end:
-                    raise DemoError(f'/{name}/synthesize did not answer within 120 s')
-            res = fut.result()
-            print(f'  {name:14s} {"ok " if res.success else "FAILED"} {res.message}')
-            if not res.success:
-                raise DemoError(f'{name} refused to synthesize: {res.message}')
-        end = time.monotonic() + 10
-        while len(gains) < len(DESIGNS) and time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.1)
-        print('gains received over ROS on ~/gain (Float64MultiArray, latched), rows '
-              f'{", ".join(model.inputs)}, columns {", ".join(model.states)}:')
-        for name in DESIGNS:
-            if name in gains:
-                K = msg_to_matrix(gains[name], shape=(model.m, model.n))
-                rows = ' ; '.join(' '.join(f'{v:10.4g}' for v in row) for row in K)
-                print(f'  {name:14s} {rows}')
+        _start_nodes(procs, files, runs_dir)
+        gains = _synthesize_over_ros(node, procs)
+        _print_gains(node, gains, model)
         print(f'{_SIM}: simulating the sample plants under each continuous gain; {_SIM_ZOH}: '
               'the PC gains under sampled control at 0.4 s (zero-order hold), the '
               f'continuous one and the discrete one; logging to {runs_dir}')
-        end = t_start + timeout_s
-        runs: list[Path] = []
-        while len(runs) < _RUNS:
-            procs.check()
-            if time.monotonic() > end:
-                raise DemoError(f'only {len(runs)} of {_RUNS} runs were logged in time')
-            rclpy.spin_once(node, timeout_sec=0.2)
-            runs = _new_runs(runs_dir, before)
+        runs = _wait_for_runs(node, procs, runs_dir, before, t_start + timeout_s)
         for r in runs:
             print(f'  {r}')
     except KeyboardInterrupt:
@@ -225,6 +170,102 @@ def run_demo(params_file: Path, runs_dir: Path = Path('runs'), timeout_s: float 
     rc = _compare(runs, runs_dir / f'compare_{stamp}')
     print(f'demo finished in {time.monotonic() - t_start:.0f} s')
     return rc
+
+
+def _announce(model: Any, params_file: Path, env: dict[str, str], work: Path) -> None:
+    """Print the model the demo runs on and where the nodes log."""
+    print(f'== pc-robust demo: {model.source.get("model.description") or "model"} '
+          f'({params_file}, model {model.hash}) ==')
+    print(f'   {model.n} states, {model.m} inputs, random parameters: '
+          + ', '.join(f'{p.name} ~ {p.density.spec()}' for p in model.parameters))
+    print(f'starting {", ".join(DESIGNS)} and {_SIM} on ROS domain {env["ROS_DOMAIN_ID"]} '
+          f'(loopback); node logs in {work}')
+
+
+def _start_nodes(procs: _Processes, files: list[str], runs_dir: Path) -> None:
+    """Start the synthesis nodes, and the simulators as fast as they can run."""
+    for name in DESIGNS:
+        procs.start(name, 'synthesis_node', ['--ros-args', *files, '-r', f'__node:={name}'])
+    # As fast as it can (a node's default is real time, for ros2 topic hz and echo).
+    for sim in (_SIM, _SIM_ZOH):
+        procs.start(sim, 'f16_sim_node', ['--ros-args', *files, '-r', f'__node:={sim}',
+                                          '-p', f'{sim}:log_dir:={runs_dir}', '-p',
+                                          f'{sim}:real_time_factor:=0.0'])
+
+
+def _synthesize_over_ros(node: Any, procs: _Processes) -> dict[str, Any]:
+    """Call every ``~/synthesize`` service and print the answers; return the gains heard.
+
+    Raises DemoError when a service does not appear or answer in time, or refuses.
+    """
+    import rclpy
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    from pc_robust_ros.nodes.messages import LATCHED
+
+    clients = {name: node.create_client(Trigger, f'/{name}/synthesize') for name in DESIGNS}
+    gains: dict[str, Any] = {}
+    for name in DESIGNS:
+        node.create_subscription(Float64MultiArray, f'/{name}/gain',
+                                 lambda msg, n=name: gains.__setitem__(n, msg), LATCHED)
+    for name, cli in clients.items():
+        end = time.monotonic() + 60
+        while not cli.wait_for_service(timeout_sec=0.5):
+            procs.check()
+            if time.monotonic() > end:
+                raise DemoError(f'/{name}/synthesize did not appear within 60 s')
+    time.sleep(1.0)  # let the simulator's subscriptions match the gain topics
+    print('synthesis over ROS (std_srvs/Trigger on ~/synthesize):')
+    for name, cli in clients.items():
+        fut = cli.call_async(Trigger.Request())
+        end = time.monotonic() + 120
+        while not fut.done():
+            rclpy.spin_once(node, timeout_sec=0.1)
+            procs.check()
+            if time.monotonic() > end:
+                raise DemoError(f'/{name}/synthesize did not answer within 120 s')
+        res = fut.result()
+        print(f'  {name:14s} {"ok " if res.success else "FAILED"} {res.message}')
+        if not res.success:
+            raise DemoError(f'{name} refused to synthesize: {res.message}')
+    return gains
+
+
+def _print_gains(node: Any, gains: dict[str, Any], model: Any) -> None:
+    """Wait briefly for every latched gain, and print them as received over ROS."""
+    import rclpy
+
+    from pc_robust_ros.nodes.messages import msg_to_matrix
+
+    end = time.monotonic() + 10
+    while len(gains) < len(DESIGNS) and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    print('gains received over ROS on ~/gain (Float64MultiArray, latched), rows '
+          f'{", ".join(model.inputs)}, columns {", ".join(model.states)}:')
+    for name in DESIGNS:
+        if name in gains:
+            K = msg_to_matrix(gains[name], shape=(model.m, model.n))
+            rows = ' ; '.join(' '.join(f'{v:10.4g}' for v in row) for row in K)
+            print(f'  {name:14s} {rows}')
+
+
+def _wait_for_runs(node: Any, procs: _Processes, runs_dir: Path, before: set[str],
+                   end: float) -> list[Path]:
+    """Return the demo's runs once the simulators have logged all of them.
+
+    Raises DemoError when a node exits, or when they are not all logged by ``end``.
+    """
+    import rclpy
+
+    runs: list[Path] = []
+    while len(runs) < _RUNS:
+        procs.check()
+        if time.monotonic() > end:
+            raise DemoError(f'only {len(runs)} of {_RUNS} runs were logged in time')
+        rclpy.spin_once(node, timeout_sec=0.2)
+        runs = _new_runs(runs_dir, before)
+    return runs
 
 
 def _compare(runs: list[Path], out: Path) -> int:
