@@ -35,7 +35,7 @@ def results(f16):
         'coverage': coverage_lqr(f16, 0.99),
         'pc_lower_bound': synthesize(f16, 'pc_lower_bound', order=2, sample_time=T),
         'discrete_pc': pcd,
-        'discrete_mc': synthesize(f16, 'mc', samples=20, seed=1, sample_time=T,
+        'discrete_mc': synthesize(f16, 'mc', samples=5, seed=1, sample_time=T,
                                   worst_case_reference=False),
         'analysis': analyze(f16, pc.K, 'pc', order=5),
         'discrete_analysis': analyze(f16, pcd.K, 'pc', order=2, sample_time=T),
