@@ -168,13 +168,15 @@ def choice_of(kind: type[Enum]) -> Reader:
     return read
 
 
-def record_of(kind: type[_R]) -> Reader:
-    """Return a reader of a nested object, as a record of type ``kind``."""
+def record_of(kind: type[_R], *, nullable: bool = True) -> Reader:
+    """Return a reader of a nested object, as a record of type ``kind`` (or null)."""
+    what = 'an object or null' if nullable else 'an object'
+
     def read(value: Any, where: str) -> _R | None:
-        if value is None or isinstance(value, kind):
+        if isinstance(value, kind) or (value is None and nullable):
             return value
         if not isinstance(value, Mapping):
-            raise _fail(where, 'an object or null', value)
+            raise _fail(where, what, value)
         return kind.from_dict(value, where)
     return read
 

@@ -138,15 +138,17 @@ class SynthesisResult(Record):
     solver: str = key(text, required=True)
     solve_time_s: float = key(number, required=True)
     n_variables: int = key(integer, required=True)
-    blocks: Blocks = key(record_of(Blocks), empty=Blocks.empty, required=True)
+    blocks: Blocks = key(record_of(Blocks, nullable=False), empty=Blocks.empty,
+                         required=True)
     method: Method = key(choice_of(Method), required=True)
     order: int | None = key(integer, required=True)
     samples: int | None = key(integer, required=True)
     seed: int | None = key(integer, required=True)
     formulation: Formulation = key(choice_of(Formulation), required=True)
-    verification: Verification = key(record_of(Verification), empty=Verification.empty)
+    verification: Verification = key(record_of(Verification, nullable=False),
+                                     empty=Verification.empty)
     worst_case_gap: float | None = key(number)
-    certified_region: CertifiedRegion = key(record_of(CertifiedRegion),
+    certified_region: CertifiedRegion = key(record_of(CertifiedRegion, nullable=False),
                                             empty=CertifiedRegion.empty)
     certified_mass: float | None = key(number)
     scenario_epsilon: float | None = key(number)

@@ -133,7 +133,9 @@ def test_a_partial_report_reads_with_its_missing_keys_as_none():
      "certified_region.bounds[0][1] must be a number or null, got 'b'"),
     ({'coverage': {'face_costs': [{'tail_mass': []}]}},
      'coverage.face_costs[0].tail_mass must be a number or null, got []'),
-    ({'blocks': [1]}, 'blocks must be an object or null, got [1]'),
+    ({'blocks': [1]}, 'blocks must be an object, got [1]'),
+    ({'verification': None}, 'verification must be an object, got None'),
+    ({'scenario': 3}, 'scenario must be an object or null, got 3'),
 ])
 def test_a_value_of_the_wrong_type_is_refused_by_name(results, change, message):
     d = {**results['pc'].to_dict(), **change}
