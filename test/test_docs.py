@@ -82,3 +82,20 @@ def test_the_readmes_log_reader_reads_a_simulator_run(tmp_path, f16):
                           + ', '.join(sorted(reader.topics)))
     assert out[1] == (f'E|x|^2: {ms[0]:.4g} at the first step, {ms[-1]:.4g} at the last '
                       f'({len(ms)} steps)')
+
+
+def test_the_readmes_coverage_session_is_what_the_command_prints(capsys, monkeypatch):
+    from pc_robust_ros.cli.main import main
+
+    block = code_block(REPO / 'README.md', '--coverage 0.999', lang='console')
+    command, *shown = block.splitlines()
+    argv = command.split()[2:]  # '$ .venv/bin/pc-robust synthesize ...'
+    monkeypatch.chdir(REPO)
+    assert main(argv) == 0
+    printed = capsys.readouterr().out.splitlines()
+    for line in shown:
+        if '(...)' in line:  # cut in the README: the start and the end are the command's
+            head, *_, tail = line.split('(...)')
+            assert any(p.startswith(head) and p.endswith(tail) for p in printed), line
+        elif not line.lstrip().startswith('solve '):  # the time varies
+            assert line in printed
