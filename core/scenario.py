@@ -36,9 +36,11 @@ it changes the solution. Only the vertices of the samples' hull can be one (the
 LMI at the others is implied, docs/numerics.md §7), and only those whose block is
 active (a nonzero dual multiplier): the count re-solves the design without each
 such candidate, over the hull of the remaining samples, and counts those whose
-removal raises the optimum by more than :data:`SUPPORT_RTOL`. Beyond
-:data:`SUPPORT_MAX` candidates it counts every active vertex, an upper bound, for
-which the bound still holds since ε(k) grows with k.
+removal raises the optimum by more than :data:`SUPPORT_RTOL`; a compression set
+found first on small subsets leaves few such solves (:func:`support_constraints`).
+Beyond :data:`SUPPORT_MAX` samples in it, it counts all of them, an upper bound
+(every support constraint lies in every compression set), for which the bound still
+holds since ε(k) grows with k.
 """
 
 from __future__ import annotations
@@ -63,7 +65,7 @@ __all__ = ['scenario_epsilon', 'wait_and_judge_epsilon', 'samples_for', 'support
 #: A removed sample is a support constraint when the optimum rises by more than this
 #: (relative); the solvers answer to about 1e-8 (docs/numerics.md §3).
 SUPPORT_RTOL = 1e-6
-#: Candidates re-solved at most; beyond, every active hull vertex is counted.
+#: Compression-set samples re-solved at most; beyond, all of them are counted.
 SUPPORT_MAX = 64
 
 
@@ -206,7 +208,17 @@ def support_constraints(problem: Problem, solved: Solved,
                         resolve: Callable[[Problem], Solved]) -> SupportCount:
     """Count the support constraints of a block-wise scenario solution (module docstring).
 
-    ``resolve`` solves the same design on other points (the caller knows how).
+    ``resolve`` solves the same design on other points (the caller knows how). With v
+    the optimum (a maximum) and v(S) that on a set S of samples, v(S) >= v(T) for
+    S ⊆ T, and sample j supports the solution when v(all without j) > v (by more than
+    :data:`SUPPORT_RTOL`). Two steps keep the solves on the whole set few:
+
+    1. a compression set C: the shortest prefix of the candidates, in decreasing dual
+       weight, with v(C) = v (doubling, then bisection on its length). A sample
+       outside C is no support constraint, since C ⊆ all without j gives
+       v(all without j) <= v(C) = v;
+    2. for j in C, v(C without j) = v shows j is none either (the same inclusion);
+       only the others are re-solved on all samples without j, as the definition asks.
     """
     att = solved.attempt
     pts = problem.points
@@ -217,34 +229,62 @@ def support_constraints(problem: Problem, solved: Solved,
     if z is not None and z[0].shape[0] == pts.count:
         weight = np.trace(z[0], axis1=1, axis2=2)
         active = [j for j in range(pts.count) if weight[j] > 1e-9 * max(weight.max(), 1e-300)]
+        active.sort(key=lambda j: -weight[j])
         why = 'active hull vertices (nonzero dual)'
     else:
         lam = np.linalg.eigvalsh(block.value(att.outcome.x)).max(axis=1)
         scale = max(float(np.abs(lam).max()), 1e-300)
         active = [j for j in range(pts.count) if lam[j] >= -1e-6 * scale]
+        active.sort(key=lambda j: -lam[j])
         why = 'hull vertices whose block is active (no duals from the solver)'
-    if len(active) > SUPPORT_MAX:
-        return SupportCount(len(active), len(active), False,
-                            f'{len(active)} {why}, more than {SUPPORT_MAX} to re-solve: '
-                            'counted all (an upper bound)')
     value = -float(att.outcome.objective)
-    count = 0
-    keep = np.ones(problem.all_points.count, dtype=bool)
-    for j in active:
-        keep[:] = True
-        keep[idx[j]] = False
-        rest = problem.all_points.take(np.flatnonzero(keep))
+    limit = value + SUPPORT_RTOL * abs(value)
+    solves = [0, 0]  # on subsets, on all samples without one
+
+    def optimum(samples: list[int], whole: bool) -> float | None:
+        """Return v on these samples (indices among all), None when the solve fails."""
+        solves[whole] += 1
+        rest = problem.all_points.take(np.array(sorted(samples)))  # type: ignore[union-attr]
         reduced, info = reduce_points(rest)
-        without = replace(problem, points=reduced, all_points=rest, reduction=info)
-        again = resolve(without)
-        if not again.attempt.ok:
-            count += 1  # without it the design changes status: it supports the solution
-            continue
-        if -float(again.attempt.outcome.objective) > value + SUPPORT_RTOL * abs(value):
+        again = resolve(replace(problem, points=reduced, all_points=rest, reduction=info))
+        return -float(again.attempt.outcome.objective) if again.attempt.ok else None
+
+    def compresses(k: int) -> bool:
+        if k == len(active):
+            return True  # the inactive blocks do not bind (the solver's duals say so)
+        v = optimum([idx[j] for j in active[:k]], False)
+        return v is not None and v <= limit
+
+    if not active:
+        return SupportCount(0, 0, True, f'no {why}')
+    lo, hi = 0, 1  # compresses(lo) is False (or lo = 0)
+    while not compresses(hi):
+        lo, hi = hi, min(2 * hi, len(active))
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if compresses(mid) else (mid, hi)
+    kept = active[:hi]
+    if len(kept) > SUPPORT_MAX:
+        return SupportCount(len(kept), len(active), False,
+                            f'a compression set of {len(kept)} of the {len(active)} {why}, '
+                            f'more than {SUPPORT_MAX} to re-solve: counted all of it (an upper '
+                            'bound)')
+    count = 0
+    everyone = list(range(problem.all_points.count))
+    for j in kept:
+        if len(kept) > 1:
+            v = optimum([idx[i] for i in kept if i != j], False)
+            if v is not None and v <= limit:
+                continue
+        without = [i for i in everyone if i != idx[j]]
+        v = optimum(without, True)
+        if v is None or v > limit:  # a failed solve without it: the design changes
             count += 1
     return SupportCount(count, len(active), True,
-                        f're-solved without each of the {len(active)} {why}; {count} changed '
-                        f'the optimum by more than {SUPPORT_RTOL:g} (relative)')
+                        f'{len(active)} {why}, a compression set of {len(kept)} of them; '
+                        f'{solves[0]} solves on subsets and {solves[1]} on all samples but '
+                        f'one: {count} changed the optimum by more than {SUPPORT_RTOL:g} '
+                        '(relative)')
 
 
 def scenario_bounds(zeta: int, samples: int, beta: float, support: SupportCount | None,

@@ -90,6 +90,39 @@ def test_support_constraints_of_a_two_parameter_design(f16):
     assert s.a_posteriori_epsilon < s.a_priori_epsilon
 
 
+def _count_by_definition(model, samples, seed):
+    """Re-solve the MC design without each sample in turn; count the optimum's rises."""
+    from dataclasses import replace
+
+    from pc_robust_ros.core.names import Method, Objective
+    from pc_robust_ros.core.problem import pose
+    from pc_robust_ros.core.region import reduce_points
+    from pc_robust_ros.core.scenario import SUPPORT_RTOL
+    from pc_robust_ros.core.theorems import optimal_gain
+
+    problem = pose(model, Method.MC, samples=samples, seed=seed)
+    value = -optimal_gain(model, problem, Objective.TRACE_Y, 0.0, 'auto').attempt.outcome.objective
+    count = 0
+    for j in range(samples):
+        rest = problem.all_points.take(np.array([i for i in range(samples) if i != j]))
+        reduced, info = reduce_points(rest)
+        without = replace(problem, points=reduced, all_points=rest, reduction=info)
+        att = optimal_gain(model, without, Objective.TRACE_Y, 0.0, 'auto').attempt
+        count += (not att.ok) or -att.outcome.objective > value + SUPPORT_RTOL * abs(value)
+    return count
+
+
+@pytest.mark.parametrize('case', ['two parameters', 'held at 0.4 s'])
+def test_the_support_count_is_the_definitions(f16, case):
+    """The compression set spares solves, not support constraints: every sample re-solved."""
+    model, samples, seed = ((two_parameter_f16(f16), 60, 3) if case == 'two parameters' else
+                            (f16.held(0.4), 12, 0))
+    r = mc_lqr(model, samples=samples, seed=seed, verify=False, worst_case_reference=False)
+    s = r.scenario
+    assert s.support_count_exact
+    assert s.support_constraints == _count_by_definition(model, samples, seed)
+
+
 def test_the_count_can_be_skipped(f16):
     r = mc_lqr(f16, samples=200, scenario_support=False)
     assert r.scenario.support_constraints is None
