@@ -219,6 +219,8 @@ def _sim_overrides(f16_yaml, log_dir, **settings):
 class _Harness:
     """The simulator node in process, a publisher node beside it, one executor."""
 
+    made = 0
+
     def __init__(self, overrides):
         import rclpy
         from rcl_interfaces.msg import Log
@@ -229,13 +231,19 @@ class _Harness:
         from pc_robust_ros.nodes.messages import LATCHED
         from pc_robust_ros.nodes.simulator import SimulatorNode
 
-        self.node = SimulatorNode(parameter_overrides=overrides)
+        # A name of its own: rcl shares /rosout among the nodes of one name in a process,
+        # and the previous harness's node, destroyed only once its executor lets go of
+        # it, would unregister that publisher under this one (its logs were lost, once).
+        _Harness.made += 1
+        name = f'f16_sim_harness{_Harness.made}'
+        self.node = SimulatorNode(parameter_overrides=overrides,
+                                  cli_args=['--ros-args', '-r', f'__node:={name}'])
         self.client = rclpy.create_node('sampled_data_client')
         # What the node logs, as every ROS tool sees it: on /rosout.
         self.lines = []
         self.client.create_subscription(
             Log, '/rosout',
-            lambda m: self.lines.append((m.level, m.msg)) if m.name == 'f16_sim' else None,
+            lambda m: self.lines.append((m.level, m.msg)) if m.name == name else None,
             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.gain = self.client.create_publisher(Float64MultiArray, '/pc_synthesis/gain',
                                                  LATCHED)
@@ -295,11 +303,12 @@ def _read(run_dir):
     from pc_robust_ros.runs import RunReader
 
     with RunReader(run_dir) as r:
-        info = json.loads(r.series('/f16_sim/run_info').values[-1])
-        states = r.series('/f16_sim/states').values
-        inputs = r.series('/f16_sim/inputs').values
-        deltas = r.series('/f16_sim/samples').values[0]
-        x0 = r.series('/f16_sim/initial_state').values[0]
+        (node,) = [t[:-len('/run_info')] for t in r.topics if t.endswith('/run_info')]
+        info = json.loads(r.series(f'{node}/run_info').values[-1])
+        states = r.series(f'{node}/states').values
+        inputs = r.series(f'{node}/inputs').values
+        deltas = r.series(f'{node}/samples').values[0]
+        x0 = r.series(f'{node}/initial_state').values[0]
         run_record = {k: json.loads(v) for k, v in r.metadata['run'].items()}
     return info, states, inputs, deltas, x0, run_record
 
