@@ -231,9 +231,9 @@ class _Harness:
         from pc_robust_ros.nodes.messages import LATCHED
         from pc_robust_ros.nodes.simulator import SimulatorNode
 
-        # A name of its own: rcl shares /rosout among the nodes of one name in a process,
-        # and the previous harness's node, destroyed only once its executor lets go of
-        # it, would unregister that publisher under this one (its logs were lost, once).
+        # A name of its own: rcl shares /rosout among the nodes of one name in a process
+        # and unregisters it when any of them goes; once, a harness node was made while
+        # another f16_sim lived ('Publisher already registered'), and its lines were lost.
         _Harness.made += 1
         name = f'f16_sim_harness{_Harness.made}'
         self.node = SimulatorNode(parameter_overrides=overrides,
