@@ -47,7 +47,7 @@ def wait_until(predicate, timeout=20.0):
 RESEND_S = 3.0
 
 
-def call(node, client, request, timeout=60.0, executor=None, resend=False):
+def call(node, client, request, timeout=60.0, executor=None, resend=False, final=None):
     """Call a service and wait for the answer (None on timeout).
 
     With ``resend`` (idempotent services only: the parameter services) the request is
@@ -57,22 +57,41 @@ def call(node, client, request, timeout=60.0, executor=None, resend=False):
     ("failed to send response (timeout)"). Measured: 3 of 90 first calls with 30 s
     timeouts under load, and 2 of 8 runs of test_node_configuration.py, with Fast DDS's
     shared-memory transport and with UDPv4 alone.
+
+    ``final(result)`` False marks an answer to pass over while other requests are still
+    unanswered (the last answer is returned all the same).
     """
     assert client.wait_for_service(timeout_sec=timeout), f'{client.srv_name} not available'
     end = time.monotonic() + timeout
     futures = [client.call_async(request)]
+
+    def answer():
+        done = [f.result() for f in futures if f.done()]
+        taken = [r for r in done if final is None or final(r)]
+        if taken:
+            return taken[0]
+        return done[-1] if done and len(done) == len(futures) else None
+
     while time.monotonic() < end:
         wait = min(RESEND_S if resend else timeout, end - time.monotonic())
-        if spin_until(node, lambda: any(f.done() for f in futures), wait, executor):
-            return next(f for f in futures if f.done()).result()
+        if spin_until(node, lambda: answer() is not None, wait, executor):
+            return answer()
         if resend:
             futures.append(client.call_async(request))
     return None
 
 
 def trigger(node, service, timeout=60.0, executor=None):
-    """Call a std_srvs/Trigger service."""
-    return call(node, node.create_client(Trigger, service), Trigger.Request(), timeout, executor)
+    """Call a std_srvs/Trigger service (``~/synthesize``), sending again when unanswered.
+
+    A request to a service just discovered can be lost as its reply can (see
+    :func:`call`; seen in a stress run: the node's log showed no call within 60 s).
+    Sending ``~/synthesize`` again is safe: a second call solves the same parameters
+    again, or, while the first one runs, is answered busy, an answer passed over here
+    while an earlier request may still answer.
+    """
+    return call(node, node.create_client(Trigger, service), Trigger.Request(), timeout, executor,
+                resend=True, final=lambda r: not r.message.startswith('busy:'))
 
 
 def set_parameters(node, target, values: dict, atomic=False, timeout=10.0):
