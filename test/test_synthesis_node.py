@@ -184,19 +184,33 @@ def test_a_ctrl_c_while_the_node_still_imports_ends_it_quietly(executable, tmp_p
     assert proc.returncode == 0 and 'Traceback' not in out.read_text(), out.read_text()
 
 
-def test_a_ctrl_c_inside_a_c_extensions_initialisation_is_a_stop_too(monkeypatch):
-    # rclpy's _rclpy_pybind11 turns a KeyboardInterrupt during its initialisation into
-    # "ImportError: initialization failed" (caused by it); seen once in a loaded full run.
+def test_a_ctrl_c_during_the_imports_is_held_back_and_taken_as_a_stop(monkeypatch):
+    # A KeyboardInterrupt inside a C extension's initialisation comes out as an
+    # ImportError of that extension (rclpy's "initialization failed", numpy's
+    # 'PyCapsule_Import could not import module "datetime"'): the imports must not see it.
     from pc_robust_ros.nodes import executables
 
-    def interrupted(name):
-        try:
-            raise KeyboardInterrupt
-        except KeyboardInterrupt as exc:
-            raise ImportError('initialization failed') from exc
+    steps = []
 
-    monkeypatch.setattr(executables.importlib, 'import_module', interrupted)
-    assert executables.synthesis_node() == 0
+    def imports(name):
+        # A Ctrl-C in the middle of the imports, to the main thread (the executable has no
+        # other then; pytest's process may have threads that do not hold SIGINT back).
+        signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
+        time.sleep(0.05)
+        steps.append('imported')  # not interrupted
+        return type('Module', (), {'main': staticmethod(lambda: steps.append('ran') or 5)})
+
+    monkeypatch.setattr(executables.importlib, 'import_module', imports)
+    previous = signal.getsignal(signal.SIGINT)
+    try:
+        assert executables.synthesis_node() == 0
+        assert steps == ['imported']  # the stop was taken before the node ran
+        signal.signal(signal.SIGINT, previous)
+        monkeypatch.setattr(executables.importlib, 'import_module',
+                            lambda name: type('M', (), {'main': staticmethod(lambda: 5)}))
+        assert executables.synthesis_node() == 5  # without a Ctrl-C the node runs
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
     def missing(name):
         raise ImportError('no module named rclpy')

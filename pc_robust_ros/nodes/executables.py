@@ -2,9 +2,11 @@
 
 A node's modules (numpy, scipy, rclpy, the message packages) take 0.5-3 s to import
 on a loaded machine. A SIGINT in that time used to end the node with a
-KeyboardInterrupt traceback from deep inside an import (and exit status -2). The
-console scripts therefore import the node's module inside the guard; once the node
-runs, :func:`~pc_robust_ros.nodes.parameters.run_node` handles the signal. Either
+KeyboardInterrupt traceback from deep inside an import (and exit status -2), or,
+inside a C extension's initialisation, with an ImportError. The console scripts
+therefore import the node's module with SIGINT held back and take a Ctrl-C that came
+meanwhile as a stop once the imports are done; once the node runs,
+:func:`~pc_robust_ros.nodes.parameters.run_node` handles the signal. Either
 way a stop that the user asked for exits 0. SIGUSR1 prints every thread's stack to
 stderr, from the first import on, and the node goes on (for a node that does not
 stop or answer). The scripts in ``lib/pc_robust_ros`` come here too.
@@ -21,17 +23,25 @@ __all__ = ['synthesis_node', 'synthesis_lifecycle_node', 'f16_sim_node']
 
 def _run(module: str, main: str = 'main') -> int:
     faulthandler.register(signal.SIGUSR1, all_threads=True, chain=False)
+    # SIGINT is held back while the modules import: a KeyboardInterrupt inside a C
+    # extension's initialisation comes out as an ImportError of that extension (rclpy:
+    # "initialization failed"; numpy: 'PyCapsule_Import could not import module
+    # "datetime"', each seen once in a loaded full run), not as a stop. A Ctrl-C that
+    # came meanwhile is taken once the imports are done.
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
-        return int(getattr(importlib.import_module(module), main)())
+        entry = getattr(importlib.import_module(module), main)
+    finally:
+        stopped = signal.SIGINT in signal.sigpending()
+        if stopped:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # taken here: not raised later
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    if stopped:
+        return 0
+    try:
+        return int(entry())
     except KeyboardInterrupt:
         return 0
-    except ImportError as exc:
-        # A Ctrl-C inside a C extension's initialisation (rclpy's _rclpy_pybind11) comes
-        # out as "ImportError: initialization failed" caused by the KeyboardInterrupt
-        # (seen once in a full run under load): a stop, too.
-        if isinstance(exc.__cause__, KeyboardInterrupt):
-            return 0
-        raise
 
 
 def synthesis_node() -> int:
