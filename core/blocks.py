@@ -1,4 +1,4 @@
-"""The LMI blocks of Theorems 2 and 3, in scaled coordinates, as :class:`BlockGroup` data.
+"""The LMI blocks of Theorems 2 and 3, in scaled coordinates, held by their factors.
 
 The decision variables are the symmetric Y (coordinates in :func:`sym_basis`),
 W (m x n, row-major), and where needed the symmetric Z (the quadratic terms of
@@ -24,6 +24,10 @@ quadratic terms, so each node block is ``[[ρ² Y - Z, (A_j Y + B_j W)ᵀ], [A_j
 Y]] ⪰ 0`` of size 2n, where ρ² = exp(-alpha T) makes E[xᵀPx] shrink by at least
 ρ² a step (ρ = 1 without a decay rate), and the coupled block is the same with Ā,
 B̄, I ⊗ Y and I ⊗ (ρ² Y - Z), of size 2 (N + 1) n.
+
+Every block is a :class:`~pc_robust_ros.core.factored.FactoredGroup`: the factors
+Ā, B̄, C̄ and ±I/2 of its terms, never the dense coefficients (which a backend
+that needs them builds on demand).
 """
 
 from __future__ import annotations
@@ -34,10 +38,11 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from .factored import Embedding, FactoredGroup, Term, full_index, sym_index
 from .galerkin import GalerkinModel
 from .names import Objective
 from .scaling import Scaling
-from .sdp import BlockGroup, sym_basis
+from .sdp import sym_basis
 from .subspace import SUBSPACE_MIN_SIZE
 
 __all__ = ['Layout', 'node_blocks', 'galerkin_block', 'dense_block', 'cost_block',
@@ -45,6 +50,7 @@ __all__ = ['Layout', 'node_blocks', 'galerkin_block', 'dense_block', 'cost_block
            'discrete_node_blocks', 'discrete_galerkin_block']
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
 
 
 class Layout:
@@ -65,24 +71,13 @@ class Layout:
             off += size
         self.n = off
 
-    def coef(self, name: str, mats: FloatArray) -> FloatArray:
-        """Return the ``(nvar, k, k)`` coefficient array with ``mats`` in the slot of ``name``."""
-        out = np.zeros((self.n, *mats.shape[1:]))
-        out[self.slices[name]] = mats
-        return out
+    def sym(self, name: str, n: int) -> IntArray:
+        """Return the coordinates of the entries of the symmetric n x n variable ``name``."""
+        return sym_index(self.slices[name].start, n)
 
-
-def sym_mul(A: FloatArray, E: FloatArray) -> FloatArray:
-    """Return A E + E^T A^T for a batch of A (J, n, p) and basis E (v, p, n): (J, v, n, n)."""
-    AE = np.einsum('jik,vkl->jvil', A, E)
-    return AE + AE.transpose(0, 1, 3, 2)
-
-
-def _embed(blocks: list[tuple[int, int, FloatArray]], size: int, nv: int) -> FloatArray:
-    out = np.zeros((nv, size, size))
-    for r, c, M in blocks:
-        out[:, r:r + M.shape[1], c:c + M.shape[2]] += M
-    return out
+    def full(self, name: str, q: int, c: int) -> IntArray:
+        """Return the coordinates of the entries of the q x c variable ``name`` (row-major)."""
+        return full_index(self.slices[name].start, q, c)
 
 
 @lru_cache(maxsize=32)
@@ -94,40 +89,42 @@ def w_basis(m: int, n: int) -> FloatArray:
     return E
 
 
-def cost_block(V: Layout, n: int, m: int, Cz: FloatArray, with_z: bool) -> BlockGroup:
+def _stack(*parts: FloatArray) -> FloatArray:
+    """Return the row blocks ``parts`` (each ``(..., k_i, c)``) stacked along the rows."""
+    return np.concatenate(parts, axis=-2)
+
+
+def cost_block(V: Layout, n: int, m: int, Cz: FloatArray, with_z: bool) -> FactoredGroup:
     """Return ``-[[Z, Y C, W^T], [C^T Y, I, 0], [W, 0, I]] ⪯ 0``: Z ⪰ Y Q Y + W^T R W."""
     r = Cz.shape[1]
     k = n + r + m
-    EY, EW = sym_basis(n), w_basis(m, n)
-    YC = np.einsum('vab,bc->vac', EY, Cz)
-    F = np.zeros((V.n, k, k))
-    F[V.slices['y'], :n, n:n + r] = -YC
-    F[V.slices['y'], n:n + r, :n] = -YC.transpose(0, 2, 1)
-    F[V.slices['w'], :n, n + r:] = -EW.transpose(0, 2, 1)
-    F[V.slices['w'], n + r:, :n] = -EW
+    terms = [Term(V.sym('y', n), _stack(np.zeros((n, n)), -Cz.T, np.zeros((m, n)))),
+             Term(V.full('w', m, n), _stack(np.zeros((n + r, m)), -np.eye(m)))]
     if with_z:
-        F[V.slices['z'], :n, :n] = -EY
+        terms.append(Term(V.sym('z', n), _stack(-0.5 * np.eye(n), np.zeros((r + m, n)))))
     F0 = np.zeros((1, k, k))
     F0[0, n:, n:] = -np.eye(r + m)
-    return BlockGroup(F0, F[None], 'cost')
+    return FactoredGroup(F0, V.n, (Embedding(np.arange(n), 1, tuple(terms)),), 'cost')
 
 
-def psd_block(V: Layout, name: str, n: int, shift: float = 0.0, label: str = '') -> BlockGroup:
+def psd_block(V: Layout, name: str, n: int, shift: float = 0.0, label: str = ''
+              ) -> FactoredGroup:
     """Return the block ``shift I - Y ⪯ 0``, i.e. ``Y ⪰ shift I``."""
-    F = V.coef(name, -sym_basis(n))
-    return BlockGroup((shift * np.eye(n))[None], F[None], label or f'{name} >= {shift:g} I')
+    term = Term(V.sym(name, n), -0.5 * np.eye(n))
+    return FactoredGroup((shift * np.eye(n))[None], V.n,
+                         (Embedding(np.arange(n), 1, (term,)),), label or f'{name} >= {shift:g} I')
 
 
-def inverse_block(V: Layout, n: int) -> BlockGroup:
+def inverse_block(V: Layout, n: int) -> FactoredGroup:
     """Return ``-[[X, I], [I, Y]] ⪯ 0``: X ⪰ Y^-1 = P (objective trace_p)."""
-    E = sym_basis(n)
-    F = np.zeros((V.n, 2 * n, 2 * n))
-    F[V.slices['x'], :n, :n] = -E
-    F[V.slices['y'], n:, n:] = -E
+    half, zero = -0.5 * np.eye(n), np.zeros((n, n))
     F0 = np.zeros((1, 2 * n, 2 * n))
     F0[0, :n, n:] = -np.eye(n)
     F0[0, n:, :n] = -np.eye(n)
-    return BlockGroup(F0, F[None], 'X >= P')
+    return FactoredGroup(F0, V.n, (
+        Embedding(np.arange(n), 1, (Term(V.sym('x', n), _stack(half, zero)),)),
+        Embedding(np.arange(n, 2 * n), 1, (Term(V.sym('y', n), _stack(zero, half)),))),
+        'X >= P')
 
 
 def objective_vector(V: Layout, n: int, sc: Scaling, objective: Objective) -> FloatArray:
@@ -141,17 +138,23 @@ def objective_vector(V: Layout, n: int, sc: Scaling, objective: Objective) -> Fl
     return c
 
 
+def _continuous_terms(V: Layout, Az: FloatArray, Bz: FloatArray, alpha: float, with_z: bool,
+                      n: int, m: int) -> tuple[Term, ...]:
+    """Return the terms of ``Sym(Ā 𝒴 + B̄ 𝒲) + I ⊗ (alpha Y + Z)``: Ā + alpha/2 I, B̄, I/2."""
+    k = Az.shape[-1]
+    terms = [Term(V.sym('y', n), Az + 0.5 * alpha * np.eye(k)), Term(V.full('w', m, n), Bz)]
+    if with_z:
+        terms.append(Term(V.sym('z', n), 0.5 * np.eye(k)))
+    return tuple(terms)
+
+
 def node_blocks(V: Layout, Az: FloatArray, Bz: FloatArray, alpha: float, with_z: bool
-                ) -> BlockGroup:
+                ) -> FactoredGroup:
     """Return ``Sym(A_j Y + B_j W) + alpha Y (+ Z) ⪯ 0`` at every point j."""
     J, n, m = Bz.shape
-    F = np.zeros((J, V.n, n, n))
-    EY = sym_basis(n)
-    F[:, V.slices['y']] = sym_mul(Az, EY) + alpha * EY
-    F[:, V.slices['w']] = sym_mul(Bz, w_basis(m, n))
-    if with_z:
-        F[:, V.slices['z']] = EY
-    return BlockGroup(np.zeros((J, n, n)), F, 'nodes')
+    terms = _continuous_terms(V, Az, Bz, alpha, with_z, n, m)
+    return FactoredGroup(np.zeros((J, n, n)), V.n, (Embedding(np.arange(n), 1, terms),),
+                         'nodes')
 
 
 def galerkin_in(gal: GalerkinModel, sc: Scaling) -> tuple[FloatArray, FloatArray]:
@@ -166,89 +169,80 @@ def galerkin_in(gal: GalerkinModel, sc: Scaling) -> tuple[FloatArray, FloatArray
     return Az, Bz
 
 
-def _repeated_bases(terms: int, n: int, m: int) -> tuple[FloatArray, FloatArray]:
-    eye = np.eye(terms)
-    EY = np.stack([np.kron(eye, E) for E in sym_basis(n)])
-    EW = np.stack([np.kron(eye, E) for E in w_basis(m, n)])
-    return EY, EW
-
-
 def galerkin_block(V: Layout, gal: GalerkinModel, sc: Scaling, alpha: float, with_z: bool
-                   ) -> BlockGroup:
+                   ) -> FactoredGroup:
     """Return the coupled LMI ``Sym(Ā 𝒴 + B̄ 𝒲) + I ⊗ (alpha Y + Z) ⪯ 0``, 𝒴 = I ⊗ Y (z-coords)."""
     N1, n, m = gal.terms, gal.model.n, gal.model.m
     Az, Bz = galerkin_in(gal, sc)
-    EY, EW = _repeated_bases(N1, n, m)
-    F = np.zeros((V.n, N1 * n, N1 * n))
-    F[V.slices['y']] = sym_mul(Az[None], EY)[0] + alpha * EY
-    F[V.slices['w']] = sym_mul(Bz[None], EW)[0]
-    if with_z:
-        F[V.slices['z']] = EY
-    return BlockGroup(np.zeros((1, N1 * n, N1 * n)), F[None], 'galerkin',
-                      seed=galerkin_seed(gal, 1))
+    terms = _continuous_terms(V, Az, Bz, alpha, with_z, n, m)
+    return FactoredGroup(np.zeros((1, N1 * n, N1 * n)), V.n,
+                         (Embedding(np.arange(N1 * n), N1, terms),), 'galerkin',
+                         seed=galerkin_seed(gal, 1))
 
 
-def dense_block(V: Layout, gal: GalerkinModel, sc: Scaling, alpha: float) -> BlockGroup:
+def dense_block(V: Layout, gal: GalerkinModel, sc: Scaling, alpha: float) -> FactoredGroup:
     """Return the paper's Theorem 3 LMI as written (square-root Schur factors), one block."""
     N1, n, m = gal.terms, gal.model.n, gal.model.m
     r = sc.Cz.shape[1]
     Az, Bz = galerkin_in(gal, sc)
-    Cbar = np.kron(np.eye(N1), sc.Cz)
-    a, b = N1 * n, N1 * r
-    k = a + b + N1 * m
-    EY, EW = _repeated_bases(N1, n, m)
-    YC = EY @ Cbar
-    Fy = _embed([(0, 0, sym_mul(Az[None], EY)[0] + alpha * EY), (0, a, YC),
-                 (a, 0, YC.transpose(0, 2, 1))], k, EY.shape[0])
-    Fw = _embed([(0, 0, sym_mul(Bz[None], EW)[0]), (0, a + b, EW.transpose(0, 2, 1)),
-                 (a + b, 0, EW)], k, EW.shape[0])
-    F = np.zeros((V.n, k, k))
-    F[V.slices['y']] = Fy
-    F[V.slices['w']] = Fw
-    F0 = np.zeros((1, k, k))
-    F0[0, a:, a:] = -np.eye(b + N1 * m)
+    a, b, c = N1 * n, N1 * r, N1 * m
+    eye = np.eye(N1)
+    # [[Sym(Ā𝒴 + B̄𝒲) + α𝒴, 𝒴C̄, 𝒲ᵀ], [C̄ᵀ𝒴, -I, 0], [𝒲, 0, -I]]: the columns of
+    # 𝒴 and 𝒲 land in the first a rows.
+    terms = (Term(V.sym('y', n), _stack(Az + 0.5 * alpha * np.eye(a), np.kron(eye, sc.Cz.T),
+                                        np.zeros((c, a)))),
+             Term(V.full('w', m, n), _stack(Bz, np.zeros((b, c)), np.eye(c))))
+    F0 = np.zeros((1, a + b + c, a + b + c))
+    F0[0, a:, a:] = -np.eye(b + c)
     # No seed: the dense form is the reference as written, solved whole (with chordal
     # decomposition: 0.03-0.2 s for the F-16 at orders 2-5, where the active-subspace
     # rounds took 1.5-2.3 s; docs/numerics.md §8).
-    return BlockGroup(F0, F[None], 'dense')
+    return FactoredGroup(F0, V.n, (Embedding(np.arange(a), N1, terms),), 'dense')
 
 
-def _discrete_blocks(V: Layout, Az: FloatArray, Bz: FloatArray, EY: FloatArray,
-                     EW: FloatArray, rho2: float, with_z: bool) -> FloatArray:
-    """Return the coefficients of ``-[[ρ²𝒴 - 𝒵, (Ā𝒴 + B̄𝒲)ᵀ], [Ā𝒴 + B̄𝒲, 𝒴]] ⪯ 0`` per batch."""
+def _discrete_embeddings(V: Layout, Az: FloatArray, Bz: FloatArray, rho2: float,
+                         with_z: bool, N: int, n: int, m: int) -> tuple[Embedding, ...]:
+    """Return the terms of ``-[[ρ²𝒴 - 𝒵, (Ā𝒴 + B̄𝒲)ᵀ], [Ā𝒴 + B̄𝒲, 𝒴]] ⪯ 0`` (a batch of J).
+
+    One embedding of all 2N row blocks: 𝒴 has columns in both halves (ρ²𝒴 with Ā𝒴
+    below it in the first, 𝒴 in the second), and splitting them into two embeddings
+    summed the Schur complement from parts that cancel (an error of 6e-13 of its
+    diagonal instead of 4e-15 on the F-16 held at 0.1 s, enough to stall the last
+    iterations; ``docs/numerics.md`` §11).
+    """
     J, a = Az.shape[0], Az.shape[1]
-    F = np.zeros((J, V.n, 2 * a, 2 * a))
-    AE = np.einsum('jik,vkl->jvil', Az, EY)
-    BE = np.einsum('jik,vkl->jvil', Bz, EW)
-    y, w = V.slices['y'], V.slices['w']
-    F[:, y, :a, :a] = -rho2 * EY
-    F[:, y, a:, a:] = -EY
-    F[:, y, a:, :a] = -AE
-    F[:, y, :a, a:] = -AE.transpose(0, 1, 3, 2)
-    F[:, w, a:, :a] = -BE
-    F[:, w, :a, a:] = -BE.transpose(0, 1, 3, 2)
+    mb = Bz.shape[-1]
+    eye = np.broadcast_to(np.eye(a), (J, a, a))
+    zero_a, zero_b = np.zeros((J, a, a)), np.zeros((J, a, mb))
+    gy = np.concatenate([np.concatenate([-0.5 * rho2 * eye, zero_a], 2),
+                         np.concatenate([-Az, -0.5 * eye], 2)], 1)
+    gw = np.concatenate([np.concatenate([zero_b, zero_b], 2),
+                         np.concatenate([-Bz, zero_b], 2)], 1)
+    terms = [Term(V.sym('y', n), gy), Term(V.full('w', m, n), gw)]
     if with_z:
-        F[:, V.slices['z'], :a, :a] = EY
-    return F
+        gz = np.zeros((2 * a, 2 * a))
+        gz[:a, :a] = 0.5 * np.eye(a)
+        terms.append(Term(V.sym('z', n), gz))
+    return (Embedding(np.arange(2 * a), 2 * N, tuple(terms)),)
 
 
 def discrete_node_blocks(V: Layout, Az: FloatArray, Bz: FloatArray, rho2: float,
-                         with_z: bool) -> BlockGroup:
+                         with_z: bool) -> FactoredGroup:
     """Return ``[[ρ² Y - Z, (A_j Y + B_j W)ᵀ], [A_j Y + B_j W, Y]] ⪰ 0`` at every point j."""
     J, n, m = Bz.shape
-    F = _discrete_blocks(V, Az, Bz, sym_basis(n), w_basis(m, n), rho2, with_z)
-    return BlockGroup(np.zeros((J, 2 * n, 2 * n)), F, 'nodes')
+    return FactoredGroup(np.zeros((J, 2 * n, 2 * n)), V.n,
+                         _discrete_embeddings(V, Az, Bz, rho2, with_z, 1, n, m), 'nodes')
 
 
 def discrete_galerkin_block(V: Layout, gal: GalerkinModel, sc: Scaling, rho2: float,
-                            with_z: bool) -> BlockGroup:
+                            with_z: bool) -> FactoredGroup:
     """Return the coupled discrete LMI on the Galerkin system, 𝒴 = I ⊗ Y (z-coords)."""
     N1, n, m = gal.terms, gal.model.n, gal.model.m
     Az, Bz = galerkin_in(gal, sc)
-    EY, EW = _repeated_bases(N1, n, m)
-    F = _discrete_blocks(V, Az[None], Bz[None], EY, EW, rho2, with_z)
     a = N1 * n
-    return BlockGroup(np.zeros((1, 2 * a, 2 * a)), F, 'galerkin', seed=galerkin_seed(gal, 2))
+    return FactoredGroup(np.zeros((1, 2 * a, 2 * a)), V.n,
+                         _discrete_embeddings(V, Az[None], Bz[None], rho2, with_z, N1, n, m),
+                         'galerkin', seed=galerkin_seed(gal, 2))
 
 
 def galerkin_seed(gal: GalerkinModel, halves: int) -> FloatArray:

@@ -7,8 +7,13 @@ chain; anything else is logged and the next attempt runs:
 2. cvxopt, an independent interior-point solver that copes better with the
    degenerate optima of many nearly redundant blocks (unreduced sample sets),
    in each set of coordinates;
-3. both again in coordinates re-centred on Clarabel's approximate solution,
+3. both again in coordinates re-centred on the first approximate solution,
    for problems whose solution lies far from the nominal one (large decay rates).
+
+A program of at least ``STRUCTURED_MIN_VARIABLES`` decision variables skips
+Clarabel: cvxopt with the factored Schur complement
+(:mod:`~pc_robust_ros.core.conelp`) solves it faster, and its conic data would not be
+formed densely (``docs/numerics.md`` §11).
 
 With one solver named, only that solver is used, in every set of coordinates.
 The :class:`Attempt` that comes back says which attempt answered and what was
@@ -17,6 +22,8 @@ tried before it; an answer that is not optimal is never reported as a gain.
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
@@ -27,7 +34,7 @@ from .blocks import Layout
 from .names import Status
 from .scaling import Scaling, recentred
 from .sdp import SDP, SolveOutcome, sym_from_coords
-from .solvers import SOLVERS, check_solver, solve_sdp
+from .solvers import SOLVERS, check_solver, solve_sdp, structured
 
 __all__ = ['Program', 'Attempt', 'solve_chain', 'SOLVER_CHOICES']
 
@@ -122,7 +129,7 @@ class Attempt:
 
 
 def solve_chain(build: Callable[[Scaling], Program], scalings: list[Scaling],
-                solver: str = 'auto') -> Attempt:
+                solver: str = 'auto', time_limit: float = math.inf) -> Attempt:
     """Solve ``build(scaling)`` in a chain of attempts (see the module docstring).
 
     Parameters
@@ -133,6 +140,9 @@ def solve_chain(build: Callable[[Scaling], Program], scalings: list[Scaling],
         The coordinates to try, best first.
     solver
         ``'auto'`` (the chain) or one backend name (``'cvxpy:NAME'`` included).
+    time_limit
+        Seconds for the whole chain: each attempt gets what is left (at most 600 s),
+        and none starts once it is spent.
 
     Returns
     -------
@@ -145,10 +155,17 @@ def solve_chain(build: Callable[[Scaling], Program], scalings: list[Scaling],
     total = 0.0
     first: tuple[SolveOutcome, Scaling, Program] | None = None
     seed: tuple[Scaling, FloatArray] | None = None
+    programs: dict[str, Program] = {}
+
+    def program_in(sc: Scaling) -> Program:
+        if sc.name not in programs:
+            programs[sc.name] = build(sc)
+        return programs[sc.name]
 
     def attempts() -> Iterator[tuple[str, Scaling]]:
         if solver == 'auto':
-            yield 'clarabel', scalings[0]
+            if not structured(program_in(scalings[0]).sdp):
+                yield 'clarabel', scalings[0]
             for sc in scalings:
                 yield 'cvxopt', sc
         else:
@@ -156,20 +173,31 @@ def solve_chain(build: Callable[[Scaling], Program], scalings: list[Scaling],
                 yield solver, sc
         rec = recentred(*seed) if seed is not None else None
         if rec is not None:
-            for name in (('clarabel', 'cvxopt') if solver == 'auto' else (solver,)):
+            names = (solver,) if solver != 'auto' else (
+                ('cvxopt',) if structured(program_in(rec).sdp) else ('clarabel', 'cvxopt'))
+            for name in names:
                 yield name, rec
 
+    deadline = time.perf_counter() + time_limit
     for name, sc in attempts():
-        program = build(sc)
-        out = solve_sdp(program.sdp, name, polish=solver == 'auto')
+        left = deadline - time.perf_counter()
+        if left <= 0:
+            log.append(f'{name} ({sc.name} scaling): not tried [the time limit of '
+                       f'{time_limit:.3g} s is spent]')
+            break
+        program = program_in(sc)
+        out = solve_sdp(program.sdp, name, time_limit=min(600.0, left), polish=solver == 'auto')
         total += out.solve_time_s
         log.append(f'{out.solver} ({sc.name} scaling): {out.status} [{out.detail}]')
         if out.status in (Status.OPTIMAL, Status.INFEASIBLE):
             return Attempt(out, sc, program, tuple(log), total)
         if first is None:
             first = (out, sc, program)
-        if seed is None and out.x is not None and name == 'clarabel':
+        if seed is None and out.x is not None and (name == 'clarabel' or structured(program.sdp)):
             n = sc.L.shape[0]
             seed = (sc, sym_from_coords(out.x[program.layout.slices['y']], n))
-    assert first is not None
+    if first is None:
+        sc = scalings[0]
+        first = (SolveOutcome(Status.INACCURATE, None, solver, 'not solved: no time left', 0,
+                              0.0), sc, program_in(sc))
     return Attempt(*first, tuple(log), total)

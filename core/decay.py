@@ -25,15 +25,16 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from .blocks import Layout, galerkin_seed
+from .blocks import Layout, galerkin_seed, psd_block
+from .factored import Embedding, FactoredGroup, Term
 from .model import UncertainModel, check_shape
 from .names import Formulation, Method, Status, Truncation, choice
 from .problem import blocks_info, pose
 from .result import SynthesisResult
 from .scaling import msqrt
 from .scenario import scenario_epsilon
-from .sdp import SDP, BlockGroup, SolveOutcome, sym_basis, sym_from_coords
-from .solvers import check_solver, solve_sdp
+from .sdp import SDP, SolveOutcome, sym_basis, sym_from_coords
+from .solvers import check_solver, solve_sdp, structured
 from .synthesis import (
     check_order,
     check_samples,
@@ -124,7 +125,8 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
     V = Layout(p=n * (n + 1) // 2, t=1)
     coupled = problem.points is None
     E = sym_basis(n)
-    Eb = np.stack([np.kron(np.eye(big // n), e) for e in E])
+    blocks_per = big // n
+    ip, it = V.sym('p', n), V.full('t', 1, 1)
 
     def seed(halves: int) -> FloatArray | None:
         # A coupled block is solved on an active subspace (the congruence I ⊗ L keeps
@@ -134,23 +136,24 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
     def build(alpha: float) -> SDP:
         """Return the program at decay rate alpha (ρ = alpha in discrete time)."""
         J = Acl_z.shape[0]
+        At = Acl_z.transpose(0, 2, 1)
+        half = np.broadcast_to(0.5 * np.eye(big), (J, big, big))
         if discrete:
-            # -[[ρ² P, A_clᵀ P], [P A_cl, P]] - t I ⪯ 0, feasible when t < 0.
-            F = np.zeros((J, V.n, 2 * big, 2 * big))
-            PA = np.einsum('vik,jkl->jvil', Eb, Acl_z)  # P A_cl
-            F[:, V.slices['p'], :big, :big] = -alpha ** 2 * Eb
-            F[:, V.slices['p'], big:, big:] = -Eb
-            F[:, V.slices['p'], big:, :big] = -PA
-            F[:, V.slices['p'], :big, big:] = -PA.transpose(0, 1, 3, 2)
-            F[:, V.slices['t']] = -np.eye(2 * big)
-            g1 = BlockGroup(np.zeros((J, 2 * big, 2 * big)), F, 'nodes', seed=seed(2))
+            # -[[ρ² 𝒫, A_clᵀ 𝒫], [𝒫 A_cl, 𝒫]] - t I ⪯ 0, feasible when t < 0: 𝒫's
+            # columns in the first half carry ρ² 𝒫, in the second A_clᵀ 𝒫 above 𝒫.
+            emb = (Embedding(np.arange(big), blocks_per,
+                             (Term(ip, np.concatenate([-alpha ** 2 * half, 0 * half], 1)),)),
+                   Embedding(np.arange(big, 2 * big), blocks_per,
+                             (Term(ip, np.concatenate([-At, -half], 1)),)),
+                   Embedding(np.arange(2 * big), 2 * big, (Term(it, -0.5 * np.eye(2 * big)),)))
+            g1 = FactoredGroup(np.zeros((J, 2 * big, 2 * big)), V.n, emb, 'nodes',
+                               seed=seed(2))
         else:
-            F = np.zeros((J, V.n, big, big))
-            AtE = np.einsum('jki,vkl->jvil', Acl_z, Eb)  # A^T E
-            F[:, V.slices['p']] = AtE + AtE.transpose(0, 1, 3, 2) + alpha * Eb
-            F[:, V.slices['t']] = -np.eye(big)
-            g1 = BlockGroup(np.zeros((J, big, big)), F, 'nodes', seed=seed(1))
-        g2 = BlockGroup(np.zeros((1, n, n)), V.coef('p', -E)[None], 'P >= 0')
+            # Sym(A_clᵀ 𝒫) + alpha 𝒫 - t I ⪯ 0.
+            emb = (Embedding(np.arange(big), blocks_per, (Term(ip, At + alpha * half),)),
+                   Embedding(np.arange(big), big, (Term(it, -0.5 * np.eye(big)),)))
+            g1 = FactoredGroup(np.zeros((J, big, big)), V.n, emb, 'nodes', seed=seed(1))
+        g2 = psd_block(V, 'p', n, 0.0, 'P >= 0')
         Eq = np.zeros((1, V.n))
         Eq[0, V.slices['p']] = np.einsum('vaa->v', E)
         c = np.zeros(V.n)
@@ -169,8 +172,9 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
     def feasible(alpha: float) -> tuple[bool, SolveOutcome, SDP]:
         nonlocal total, solves
         sdp = build(alpha)
-        out = solve_sdp(sdp, 'clarabel' if solver == 'auto' else solver)
-        if not out.ok and solver == 'auto':
+        first = 'cvxopt' if solver == 'auto' and structured(sdp) else solver
+        out = solve_sdp(sdp, 'clarabel' if first == 'auto' else first)
+        if not out.ok and solver == 'auto' and first != 'cvxopt':
             out = solve_sdp(sdp, 'cvxopt')
         total += out.solve_time_s
         solves += 1

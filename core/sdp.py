@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Protocol
 
 import numpy as np
 import scipy.sparse as sp
@@ -24,8 +25,8 @@ from numpy.typing import NDArray
 
 from .names import Status
 
-__all__ = ['BlockGroup', 'SDP', 'SolveOutcome', 'sym_basis', 'sym_from_coords', 'svec_indices',
-           'smat']
+__all__ = ['BlockGroup', 'LmiGroup', 'SDP', 'SolveOutcome', 'sym_basis', 'sym_from_coords',
+           'svec_indices', 'smat']
 
 FloatArray = NDArray[np.float64]
 
@@ -113,13 +114,47 @@ class BlockGroup:
         V = self.value(x)
         return float(np.linalg.eigvalsh(0.5 * (V + V.transpose(0, 2, 1))).max())
 
+    def subset(self, keep: NDArray[np.intp]) -> BlockGroup:
+        """Return the group of the blocks ``keep`` only."""
+        return BlockGroup(self.F0[keep], self.F[keep], f'{self.label} on a subset')
+
+    def compressed(self, U: FloatArray) -> BlockGroup:
+        """Return the single block imposed on the subspace U (k x r): Uᵀ F(x) U."""
+        FU = np.matmul(np.matmul(U.T, self.F[0]), U)
+        return BlockGroup((U.T @ self.F0[0] @ U)[None], FU[None], f'{self.label} on a subspace')
+
+
+class LmiGroup(Protocol):
+    """What the backends read of a group of LMI blocks.
+
+    A :class:`BlockGroup` (dense coefficients), or one held by its factors
+    (:class:`~pc_robust_ros.core.factored.FactoredGroup`).
+    """
+
+    @property
+    def F0(self) -> FloatArray: ...  # noqa: D102
+    @property
+    def F(self) -> FloatArray: ...  # noqa: D102
+    @property
+    def label(self) -> str: ...  # noqa: D102
+    @property
+    def seed(self) -> FloatArray | None: ...  # noqa: D102
+    @property
+    def count(self) -> int: ...  # noqa: D102
+    @property
+    def size(self) -> int: ...  # noqa: D102
+    def value(self, x: FloatArray) -> FloatArray: ...  # noqa: D102
+    def max_eig(self, x: FloatArray) -> float: ...  # noqa: D102
+    def subset(self, keep: NDArray[np.intp]) -> LmiGroup: ...  # noqa: D102
+    def compressed(self, U: FloatArray) -> BlockGroup: ...  # noqa: D102
+
 
 @dataclass(frozen=True)
 class SDP:
     """A semidefinite program in LMI form (see the module docstring)."""
 
     c: FloatArray
-    groups: tuple[BlockGroup, ...]
+    groups: tuple[LmiGroup, ...]
     E: FloatArray | None = None
     e: FloatArray | None = None
 

@@ -18,12 +18,13 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from .conelp import cvxopt_status, solve_structured
 from .names import Status
 from .sdp import SDP, SolveOutcome, smat
 from .subspace import large_group, many_blocks, solve_on_points, solve_on_subspace
 
 __all__ = ['SOLVERS', 'CVXPY_PREFIX', 'solve_sdp', 'check_solver', 'cvxpy_solvers',
-           'CHORDAL_MIN_SIZE', 'CVXPY_OPTIONS']
+           'CHORDAL_MIN_SIZE', 'CVXPY_OPTIONS', 'STRUCTURED_MIN_VARIABLES', 'structured']
 
 #: The backends, by name.
 SOLVERS = ('clarabel', 'cvxopt')
@@ -31,6 +32,19 @@ SOLVERS = ('clarabel', 'cvxopt')
 CVXPY_PREFIX = 'cvxpy:'
 #: Blocks larger than this make Clarabel decompose the PSD cones (chordal sparsity).
 CHORDAL_MIN_SIZE = 24
+#: Programs with at least this many decision variables are solved by cvxopt with the
+#: factored Schur complement (:mod:`~pc_robust_ros.core.conelp`) where the solver is
+#: auto or cvxopt. Measured crossover (``docs/numerics.md`` §11): at 54 variables (6
+#: states) it was faster than Clarabel on every coupled and split program of the
+#: benchmark family, at 35 (5 states) faster on the coupled ones but 2-4x slower on
+#: the split ones; the F-16 programs (40) stay with Clarabel, which solves the held
+#: F-16 in one active-subspace round.
+STRUCTURED_MIN_VARIABLES = 41
+
+
+def structured(sdp: SDP) -> bool:
+    """Return True when ``sdp`` is solved with the factored Schur complement (auto, cvxopt)."""
+    return sdp.nvar >= STRUCTURED_MIN_VARIABLES
 
 
 _CLARABEL_STATUS = {
@@ -49,6 +63,9 @@ _CLARABEL_STATUS = {
 
 def _solve_clarabel(sdp: SDP, time_limit: float, relaxation: bool = False) -> SolveOutcome:
     import clarabel
+
+    if time_limit <= 0:
+        return SolveOutcome(Status.INACCURATE, None, 'clarabel', 'clarabel: no time left', 0, 0.0)
 
     A, b = sdp.conic_data()
     cones = []
@@ -113,6 +130,8 @@ def _clarabel_duals(sdp: SDP, z: Any, cscale: float) -> tuple[np.ndarray, ...] |
 
 
 def _solve_cvxopt(sdp: SDP, time_limit: float) -> SolveOutcome:
+    if structured(sdp):
+        return solve_structured(sdp, time_limit)
     import cvxopt
     from cvxopt import solvers
 
@@ -141,12 +160,7 @@ def _solve_cvxopt(sdp: SDP, time_limit: float) -> SolveOutcome:
                             time.perf_counter() - t0)
     elapsed = time.perf_counter() - t0
     raw = r['status']
-    status = {'optimal': Status.OPTIMAL, 'primal infeasible': Status.INFEASIBLE,
-              'dual infeasible': Status.UNBOUNDED}.get(raw, Status.INACCURATE)
-    x = np.array(r['x'], dtype=float).ravel() if r.get('x') is not None else None
-    if status in (Status.INFEASIBLE, Status.UNBOUNDED) or (
-            x is not None and not np.all(np.isfinite(x))):
-        x = None
+    status, x = cvxopt_status(r)
     obj = float(r.get('primal objective') or math.nan) * cscale
     return SolveOutcome(status, x, 'cvxopt', f'cvxopt: {raw}', int(r.get('iterations', 0)),
                         elapsed, objective=obj,
@@ -191,30 +205,50 @@ def solve_sdp(sdp: SDP, solver: str = 'clarabel', time_limit: float = 600.0,
     """
     if solver.startswith(CVXPY_PREFIX):
         return _solve_cvxpy(sdp, solver[len(CVXPY_PREFIX):], time_limit)
+    deadline = time.perf_counter() + time_limit
+
+    def left() -> float:
+        return deadline - time.perf_counter()
+
     backend = _BACKENDS.get(solver)
     if backend is None:
         raise ValueError(f'solver must be one of {", ".join(SOLVERS)} or cvxpy:NAME, '
                          f'got {solver!r}')
-    if solver == 'clarabel' and large_group(sdp) is None and many_blocks(sdp) is not None:
-        # Many point blocks: on an active subset first, all of them when that does not end.
-        out = solve_on_points(sdp, [lambda p: backend(p, time_limit)], many_blocks(sdp))
+    if solver == 'cvxopt' and structured(sdp) and many_blocks(sdp) is not None:
+        # Many point blocks: cvxopt loops over its cones in Python, so impose an active
+        # subset of them as Clarabel does (every block is checked at the answer).
+        out = solve_on_points(sdp, [lambda p: solve_structured(p, left())], many_blocks(sdp))
         if out is not None:
             # The duals are those of the subset's program, not of every block.
             return replace(out, z=None)
-        full = backend(sdp, time_limit)
+        full = backend(sdp, left())
+        return replace(full, detail=f'{full.detail} (the active-subset rounds did not end)')
+    if solver == 'clarabel' and large_group(sdp) is None and many_blocks(sdp) is not None:
+        # Many point blocks: on an active subset first, all of them when that does not end.
+        # Nearly identical blocks (a zero-order-hold grid) leave Clarabel's relaxations at
+        # AlmostSolved, round after round; cvxopt answers them (the F-16 grid reference at
+        # T = 0.4 s: 1 round, 0.11 s, where Clarabel's rounds and then the full program
+        # took 9 s; docs/numerics.md §11), so with polish cvxopt goes first.
+        relax = [lambda p: backend(p, left())]
+        if polish:
+            relax.insert(0, lambda p: _solve_cvxopt(p, left()))
+        out = solve_on_points(sdp, relax, many_blocks(sdp))
+        if out is not None:
+            return replace(out, z=None)
+        full = backend(sdp, left())
         return replace(full, detail=f'{full.detail} (the active-subset rounds did not end)')
     index = large_group(sdp) if solver == 'clarabel' else None
     if index is None:
         return backend(sdp, time_limit)
     # A large block: on an active subspace first (whose blocks are dense and small),
     # the full program with chordal decomposition when that does not end.
-    relax = [lambda p: _solve_clarabel(p, time_limit, relaxation=True)]
+    relax = [lambda p: _solve_clarabel(p, left(), relaxation=True)]
     if polish:
-        relax.append(lambda p: _solve_cvxopt(p, time_limit))
+        relax.append(lambda p: _solve_cvxopt(p, left()))
     out = solve_on_subspace(sdp, relax, index)
     if out is not None:
         return replace(out, z=None)  # the duals of the relaxation, not of the full block
-    full = backend(sdp, time_limit)
+    full = backend(sdp, left())
     return replace(full, detail=f'{full.detail} (the active-subspace rounds did not end)')
 
 

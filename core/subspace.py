@@ -45,12 +45,13 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from .names import Status
-from .sdp import SDP, BlockGroup, SolveOutcome
+from .sdp import SDP, SolveOutcome
 
 __all__ = ['solve_on_subspace', 'large_group', 'SUBSPACE_MIN_SIZE', 'FEASIBILITY_TOL',
            'solve_on_points', 'many_blocks', 'POINTS_MIN']
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
 
 #: Blocks larger than this are imposed on an active subspace.
 SUBSPACE_MIN_SIZE = 24
@@ -79,12 +80,6 @@ def large_group(sdp: SDP) -> int | None:
     hits = [i for i, g in enumerate(sdp.groups)
             if g.count == 1 and g.size > SUBSPACE_MIN_SIZE and g.seed is not None]
     return hits[0] if len(hits) == 1 else None
-
-
-def _compressed(g: BlockGroup, U: FloatArray) -> BlockGroup:
-    F = g.F[0]
-    FU = np.matmul(np.matmul(U.T, F), U)
-    return BlockGroup((U.T @ g.F0[0] @ U)[None], FU[None], f'{g.label} on a subspace')
 
 
 def _top(M: FloatArray, q: int) -> tuple[FloatArray, FloatArray, float]:
@@ -126,7 +121,7 @@ def solve_on_subspace(sdp: SDP, solvers: Sequence[Callable[[SDP], SolveOutcome]]
     answered: dict[str, int] = {}
     for rounds in range(1, ROUNDS + 1):
         groups = list(sdp.groups)
-        groups[index] = _compressed(g, U)
+        groups[index] = g.compressed(U)
         relaxation = replace(sdp, groups=tuple(groups))
         out = _solve_relaxation(relaxation, solvers)
         total += out.solve_time_s
@@ -143,6 +138,7 @@ def solve_on_subspace(sdp: SDP, solvers: Sequence[Callable[[SDP], SolveOutcome]]
         feasible = w[0] <= FEASIBILITY_TOL * norm
         if feasible and out.status is Status.OPTIMAL:
             return replace(out, solve_time_s=total, iterations=out.iterations,
+                           z=_lifted(out.z, index, lambda Z, U=U: U @ Z @ U.T),
                            info={**out.info, 'rounds': float(rounds),
                                  'subspace': float(U.shape[1]),
                                  'max_eig_relative': float(w[0] / norm)},
@@ -174,6 +170,19 @@ def _solve_relaxation(relaxation: SDP, solvers: Sequence[Callable[[SDP], SolveOu
         if out.status in (Status.OPTIMAL, Status.INFEASIBLE):
             break
     return replace(out, solve_time_s=spent)
+
+
+def _lifted(z: tuple[FloatArray, ...] | None, index: int,
+            lift: Callable[[FloatArray], FloatArray]) -> tuple[FloatArray, ...] | None:
+    """Return a relaxation's block duals as duals of the full program.
+
+    A multiplier Z̃ of the block on the subspace U gives U Z̃ Uᵀ on the full block
+    (⟨U Z̃ Uᵀ, F_i⟩ = ⟨Z̃, Uᵀ F_i U⟩), and the blocks outside an active subset get 0:
+    the dual equations and complementary slackness hold as they did for the relaxation.
+    """
+    if z is None:
+        return None
+    return z[:index] + (lift(z[index]),) + z[index + 1:]
 
 
 def _by(answered: dict[str, int]) -> str:
@@ -210,7 +219,7 @@ def solve_on_points(sdp: SDP, solvers: Sequence[Callable[[SDP], SolveOutcome]], 
     misses = 0
     for rounds in range(1, ROUNDS + 1):
         groups = list(sdp.groups)
-        groups[index] = BlockGroup(g.F0[active], g.F[active], f'{g.label} on a subset')
+        groups[index] = g.subset(active)
         relaxation = replace(sdp, groups=tuple(groups))
         out = _solve_relaxation(relaxation, solvers)
         total += out.solve_time_s
@@ -229,8 +238,14 @@ def solve_on_points(sdp: SDP, solvers: Sequence[Callable[[SDP], SolveOutcome]], 
         # own accuracy leaves the imposed ones (or FEASIBILITY_TOL): the full program is
         # then solved as accurately as the relaxation.
         violated = np.flatnonzero(excess > max(FEASIBILITY_TOL, float(excess[active].max())))
+
+        def pad(Z: FloatArray, active: IntArray = active) -> FloatArray:
+            full = np.zeros((g.count, *Z.shape[1:]))
+            full[active] = Z
+            return full
+
         if violated.size == 0 and out.status is Status.OPTIMAL:
-            return replace(out, solve_time_s=total,
+            return replace(out, solve_time_s=total, z=_lifted(out.z, index, pad),
                            info={**out.info, 'rounds': float(rounds),
                                  'active_blocks': float(active.size)},
                            detail=(f'{out.detail} on {active.size} of {g.count} blocks, '

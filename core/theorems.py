@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,11 +36,12 @@ from .blocks import (
 )
 from .chain import Attempt, Program, solve_chain
 from .errors import SynthesisError
+from .factored import FactoredGroup
 from .model import UncertainModel
 from .names import Formulation, Lmi, Objective, Status
 from .problem import Problem
 from .scaling import Scaling, nominal_cost, scalings
-from .sdp import SDP, BlockGroup
+from .sdp import SDP
 
 __all__ = ['Solved', 'theorem3_program', 'theorem2_program', 'optimal_gain', 'decay_gain',
            'max_decay_gain', 'DEGENERATE_Y', 'BISECTION_RTOL']
@@ -80,7 +82,7 @@ class Solved:
 
 
 def _lmi_blocks(model: UncertainModel, problem: Problem, sc: Scaling, V: Layout, alpha: float,
-                with_z: bool) -> BlockGroup:
+                with_z: bool) -> FactoredGroup:
     if model.discrete:
         # E[xᵀPx] shrinks by exp(-alpha T) a step (blocks module docstring).
         rho2 = math.exp(-alpha * model.sample_time)
@@ -135,34 +137,36 @@ def theorem2_program(model: UncertainModel, problem: Problem, sc: Scaling, alpha
 
 
 def _solve(model: UncertainModel, problem: Problem, objective: Objective, alpha: float,
-           solver: str, feasibility: bool = False) -> Attempt:
+           solver: str, feasibility: bool = False, time_limit: float = math.inf) -> Attempt:
     if feasibility:
         def build(sc: Scaling) -> Program:
             return theorem2_program(model, problem, sc, alpha)
     else:
         def build(sc: Scaling) -> Program:
             return theorem3_program(model, problem, sc, objective, alpha)
-    return solve_chain(build, scalings(model, objective, alpha), solver)
+    return solve_chain(build, scalings(model, objective, alpha), solver, time_limit)
 
 
 def optimal_gain(model: UncertainModel, problem: Problem, objective: Objective, alpha: float,
-                 solver: str) -> Solved:
-    """Theorem 3: the optimal gain (see the module docstring)."""
-    first = _solve(model, problem, objective, alpha, solver)
+                 solver: str, time_limit: float = math.inf) -> Solved:
+    """Theorem 3: the optimal gain (see the module docstring); within ``time_limit`` seconds."""
+    deadline = time.perf_counter() + time_limit
+    first = _solve(model, problem, objective, alpha, solver, time_limit=time_limit)
     degenerate = objective is Objective.TRACE_Y and (
         first.singular_y(DEGENERATE_Y) or
         (alpha > 0 and first.status not in (Status.OPTIMAL, Status.INFEASIBLE)))
     if not degenerate:
         return Solved(first, objective, Lmi.COST, alpha)
-    by_p = _solve(model, problem, Objective.TRACE_P, alpha, solver).after(first)
+    by_p = _solve(model, problem, Objective.TRACE_P, alpha, solver,
+                  time_limit=deadline - time.perf_counter()).after(first)
     if by_p.ok:
         return Solved(by_p, Objective.TRACE_P, Lmi.COST, alpha, (
             'maximising tr Y has its optimum at a singular Y (P unbounded) here; the gain '
             'minimises tr P instead (objective trace_p)',))
     if alpha > 0:
         # Is there any finite certificate? Theorem 2's homogeneous LMI decides.
-        feasible = _solve(model, problem, Objective.TRACE_P, alpha, solver,
-                          feasibility=True).after(by_p)
+        feasible = _solve(model, problem, Objective.TRACE_P, alpha, solver, feasibility=True,
+                          time_limit=deadline - time.perf_counter()).after(by_p)
         if feasible.status is Status.INFEASIBLE:
             return Solved(feasible, objective, Lmi.COST, alpha)
         return Solved(_relog(first, feasible), objective, Lmi.COST, alpha)

@@ -1,0 +1,268 @@
+"""The structured backend: cvxopt's ``conelp`` with a Schur-complement KKT solver.
+
+cvxopt's cone solver takes the constraint map G as a function and the KKT system of
+each interior-point iteration as a user routine: that is its documented way to
+exploit structure. Here G is x ↦ F(x) - F0 of the program's
+:class:`~pc_robust_ros.core.factored.FactoredGroup` blocks, and the KKT system
+
+    [[0, Aᵀ, Gᵀ], [A, 0, 0], [G, 0, -WᵀW]] [ux, uy, uz] = [bx, by, bz]
+
+is reduced to the Schur complement H = Σ_j Gs_jᵀ Gs_j of the scaled blocks
+Gs_j(x) = Q_j (F_j(x) - F_j0) Q_jᵀ (Q_j = rti_jᵀ, cvxopt's Nesterov-Todd scaling),
+which the factored blocks form without their dense coefficients
+(:meth:`~pc_robust_ros.core.factored.ScaledGroup.schur`), then factored by Cholesky:
+
+    H ux + Aᵀ uy = bx + Gsᵀ(Q bz Qᵀ),   A ux = by,   W uz = Gs(ux) - Q bz Qᵀ.
+
+Every product is taken in the scaled coordinates, as cvxopt's own dense ``chol``
+solver does: in the model's coordinates (S = QᵀQ formed first) the late iterations
+stalled at a dual residual of 1e-8 on 6 of 7 test models (``docs/numerics.md`` §11).
+cvxopt's own stopping rules decide (gap and residuals at 1e-8, the same tolerances as
+the dense cvxopt backend); only its ``optimal`` counts.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+
+from .factored import FactoredGroup, ScaledGroup, symmetrised
+from .names import Status
+from .sdp import SDP, SolveOutcome
+from .subspace import FEASIBILITY_TOL
+
+__all__ = ['solve_structured', 'relative_excess', 'cvxopt_status', 'STRUCTURED']
+
+FloatArray = NDArray[np.float64]
+
+#: How its outcomes name themselves: cvxopt, with the KKT solver said in the detail.
+STRUCTURED = 'cvxopt (factored Schur complement)'
+#: Conjugate-gradient steps at most per KKT solve (:func:`_pcg`).
+PCG_STEPS = 4
+#: Tolerances of cvxopt's stopping rules, as for the dense cvxopt backend.
+_OPTIONS = {'show_progress': False, 'abstol': 1e-8, 'reltol': 1e-8, 'feastol': 1e-8,
+            'maxiters': 200, 'refinement': 1}
+
+
+class _TimeLimitError(Exception):
+    """Raised inside cvxopt's iterations when the time limit is spent."""
+
+
+def _view(m: Any) -> FloatArray:
+    """Return a writable numpy view of a dense cvxopt matrix (column-major data)."""
+    return np.frombuffer(m, dtype=np.float64)
+
+
+def _lower_symmetric(U: FloatArray) -> FloatArray:
+    """Return the symmetric matrices whose lower triangles cvxopt stores."""
+    return np.tril(U) + np.tril(U, -1).transpose(0, 2, 1)
+
+
+class _Blocks:
+    """The program's groups and where their blocks sit in cvxopt's 's' vectors."""
+
+    def __init__(self, groups: list[FactoredGroup]) -> None:
+        self.groups = groups
+        self.offsets = []
+        off = 0
+        for g in groups:
+            self.offsets.append(off)
+            off += g.count * g.size * g.size
+        self.length = off
+
+    def unpack(self, v: Any) -> list[FloatArray]:
+        """Return each group's blocks of an 's' vector, ``(J, K, K)`` views."""
+        data = _view(v)
+        return [data[o:o + g.count * g.size ** 2].reshape(g.count, g.size, g.size)
+                .transpose(0, 2, 1) for g, o in zip(self.groups, self.offsets, strict=True)]
+
+    def pack(self, mats: list[FloatArray], v: Any) -> None:
+        """Write each group's (symmetric) blocks into the 's' vector v."""
+        data = _view(v)
+        for o, M in zip(self.offsets, mats, strict=True):
+            data[o:o + M.size] = M.transpose(0, 2, 1).reshape(-1)
+
+
+def solve_structured(sdp: SDP, time_limit: float = 600.0) -> SolveOutcome:
+    """Solve an SDP with cvxopt's ``conelp`` and the factored Schur complement.
+
+    Parameters
+    ----------
+    sdp
+        The program; dense groups are factored one coordinate per term
+        (:meth:`FactoredGroup.from_dense`).
+    time_limit
+        Seconds; checked at each factorization (cvxopt has no time limit of its own).
+
+    Returns
+    -------
+    SolveOutcome
+        With the blocks' dual multipliers ``z`` (one ``(J, K, K)`` array per group,
+        for the objective as posed). Never raises for a solver failure.
+    """
+    import cvxopt
+    from cvxopt import solvers
+
+    blocks = _Blocks([g if isinstance(g, FactoredGroup) else FactoredGroup.from_dense(g, sdp.nvar)
+                      for g in sdp.groups])
+    nvar = sdp.nvar
+    cscale = float(np.abs(sdp.c).max()) or 1.0
+    E = None if sdp.E is None else np.atleast_2d(np.asarray(sdp.E, dtype=float))
+    stats = {'schur_s': 0.0, 'cholesky_s': 0.0, 'factorizations': 0.0}
+
+    def G(u: Any, v: Any, alpha: float = 1.0, beta: float = 0.0, trans: str = 'N') -> None:
+        out = _view(v)
+        if trans == 'N':
+            x = _view(u)
+            new = np.concatenate([g.linear(x).transpose(0, 2, 1).reshape(-1)
+                                  for g in blocks.groups])
+        else:
+            new = sum((g.adjoint(_lower_symmetric(U))
+                       for g, U in zip(blocks.groups, blocks.unpack(u), strict=True)),
+                      np.zeros(nvar))
+        out *= beta
+        out += alpha * new
+
+    def kktsolver(W: dict[str, Any]) -> Callable[[Any, Any, Any], None]:
+        t0 = time.perf_counter()
+        if t0 - started > time_limit:
+            raise _TimeLimitError
+        rti = W['rti']
+        Qs, k = [], 0
+        for g in blocks.groups:
+            Qs.append(np.stack([np.array(r).T for r in rti[k:k + g.count]]))
+            k += g.count
+        scaled: list[ScaledGroup] = [g.scaled(Q) for g, Q in zip(blocks.groups, Qs,
+                                                                 strict=True)]
+        H = sum((s.schur() for s in scaled), np.zeros((nvar, nvar)))
+        t1 = time.perf_counter()
+        try:
+            cf = sla.cho_factor(H, check_finite=False)
+            if E is not None:
+                HA = sla.cho_solve(cf, E.T, check_finite=False)
+                cs = sla.cho_factor(E @ HA, check_finite=False)
+        except np.linalg.LinAlgError as exc:
+            raise ArithmeticError(str(exc)) from None
+        stats['schur_s'] += t1 - t0
+        stats['cholesky_s'] += time.perf_counter() - t1
+        stats['factorizations'] += 1
+
+        def solve(x: Any, y: Any, z: Any) -> None:
+            bx = _view(x)
+            Vs = [symmetrised(Q @ _lower_symmetric(U) @ Q.transpose(0, 2, 1))
+                  for Q, U in zip(Qs, blocks.unpack(z), strict=True)]
+            rhs = bx + sum((s.adjoint(V) for s, V in zip(scaled, Vs, strict=True)),
+                           np.zeros(nvar))
+            ux = _pcg(lambda v: sum((s.adjoint(s.value(v)) for s in scaled), np.zeros(nvar)),
+                      lambda r: sla.cho_solve(cf, r, check_finite=False), rhs)
+            if E is not None:
+                by = _view(y)
+                uy = sla.cho_solve(cs, E @ ux - by, check_finite=False)
+                ux = ux - HA @ uy
+                by[:] = uy
+            bx[:] = ux
+            blocks.pack([s.value(ux) - V for s, V in zip(scaled, Vs, strict=True)], z)
+        return solve
+
+    h = cvxopt.matrix(np.concatenate([(-g.F0).transpose(0, 2, 1).reshape(-1)
+                                      for g in blocks.groups]))
+    dims = {'l': 0, 'q': [], 's': [g.size for g in blocks.groups for _ in range(g.count)]}
+    kwargs: dict[str, Any] = {}
+    if E is not None:
+        kwargs = {'A': cvxopt.matrix(E), 'b': cvxopt.matrix(np.atleast_1d(sdp.e).astype(float))}
+    t0 = started = time.perf_counter()
+    if time_limit <= 0:
+        return SolveOutcome(Status.INACCURATE, None, 'cvxopt', f'{STRUCTURED}: no time left', 0,
+                            0.0)
+    try:
+        r = solvers.conelp(cvxopt.matrix(sdp.c / cscale), G, h, dims, kktsolver=kktsolver,
+                           options=dict(_OPTIONS), **kwargs)
+    except _TimeLimitError:
+        return SolveOutcome(Status.INACCURATE, None, 'cvxopt',
+                            f'{STRUCTURED}: stopped at the time limit of {time_limit:.3g} s',
+                            int(stats['factorizations']), time.perf_counter() - t0, info=stats)
+    except (ValueError, ArithmeticError) as exc:
+        return SolveOutcome(Status.FAILED, None, 'cvxopt', f'{STRUCTURED} raised {exc}', 0,
+                            time.perf_counter() - t0, info=stats)
+    elapsed = time.perf_counter() - t0
+    raw = r['status']
+    status, x = cvxopt_status(r)
+    z = None
+    if x is not None and r.get('z') is not None:
+        z = tuple(cscale * _lower_symmetric(np.array(Z)) for Z in blocks.unpack(r['z']))
+    obj = float(r.get('primal objective') or math.nan) * cscale
+    info = {**stats, 'relative_gap': float(r.get('relative gap') or math.nan)}
+    detail = f'{STRUCTURED}: {raw}'
+    if status is Status.OPTIMAL and x is not None:
+        # The answer must hold on the whole LMI, not only to cvxopt's residuals.
+        excess = relative_excess([g.value(x) for g in blocks.groups])
+        info['max_eig_relative'] = excess
+        if excess > FEASIBILITY_TOL:
+            status = Status.INACCURATE
+            detail += (f', but a block has λ_max/||M|| = {excess:.1e} > {FEASIBILITY_TOL:g} '
+                       'at the returned point')
+    return SolveOutcome(status, x, 'cvxopt', detail, int(r.get('iterations', 0)), elapsed,
+                        objective=obj, info=info, z=z)
+
+
+def _pcg(apply: Callable[[FloatArray], FloatArray],
+         precondition: Callable[[FloatArray], FloatArray], rhs: FloatArray,
+         steps: int = PCG_STEPS) -> FloatArray:
+    """Solve H u = rhs by conjugate gradients on H applied as Gsᵀ Gs, from the Cholesky solve.
+
+    The closed form of H sums parts that can cancel: on the F-16 models its diagonal was
+    off by up to 6e-13 relative where the Gram form Gsᵀ Gs had 4e-15, and the iterations
+    stalled at a dual residual of 1e-8. Its Cholesky factor still makes an excellent
+    preconditioner; the conjugate gradients, with H applied through the blocks, restore
+    the accuracy of the Gram form in a step or two (``docs/numerics.md`` §11).
+    """
+    u = precondition(rhs)
+    r = rhs - apply(u)
+    best, best_norm = u, float(np.linalg.norm(r))
+    floor = 1e-15 * max(float(np.linalg.norm(rhs)), 1e-300)
+    z = precondition(r)
+    d = z
+    rz = float(r @ z)
+    for _ in range(steps):
+        if best_norm <= floor or rz <= 0:
+            break
+        Hd = apply(d)
+        dHd = float(d @ Hd)
+        if not dHd > 0:
+            break
+        a = rz / dHd
+        u = u + a * d
+        r = r - a * Hd
+        norm = float(np.linalg.norm(r))
+        if norm < best_norm:
+            best, best_norm = u, norm
+        z = precondition(r)
+        rz_new = float(r @ z)
+        d = z + (rz_new / rz) * d
+        rz = rz_new
+    return best
+
+
+def cvxopt_status(r: dict[str, Any]) -> tuple[Status, FloatArray | None]:
+    """Return the status of a cvxopt result and its x (None when it is no usable point)."""
+    status = {'optimal': Status.OPTIMAL, 'primal infeasible': Status.INFEASIBLE,
+              'dual infeasible': Status.UNBOUNDED}.get(r['status'], Status.INACCURATE)
+    x = np.array(r['x'], dtype=float).ravel() if r.get('x') is not None else None
+    if status in (Status.INFEASIBLE, Status.UNBOUNDED) or (
+            x is not None and not np.all(np.isfinite(x))):
+        x = None
+    return status, x
+
+
+def relative_excess(values: list[FloatArray]) -> float:
+    """Return λ_max(M) / ||M||_2 of the whole LMI M = blkdiag(every block of ``values``)."""
+    w = [np.linalg.eigvalsh(symmetrised(M)) for M in values]
+    top = max(float(v[:, -1].max()) for v in w)
+    norm = max(float(np.abs(v).max()) for v in w)
+    return top / max(norm, 1e-300)
