@@ -225,7 +225,12 @@ def pose(model: UncertainModel, method: Method, *, order: int = 5,
     """
     posed = _POSERS[method](model, order, truncation, samples, seed, formulation, theorem)
     points, reduction = posed.points, None
-    if reduce and points is not None:
+    if reduce and points is not None and points.kind == 'vertices':
+        # The corners of a box are the vertices of its hull: nothing to reduce (Qhull's
+        # hull of the 256 corners of an 8-cube took 5.7 s, for no block less).
+        reduction = {'points': points.count, 'hull_vertices': points.count,
+                     'reduction': 'the vertices of the support box are its hull vertices'}
+    elif reduce and points is not None:
         points, reduction = reduce_points(points)
     _check_size(model, posed, points)
     return Problem(method, posed.formulation, points, posed.points, posed.gal, posed.info,

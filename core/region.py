@@ -120,7 +120,7 @@ def hull_vertices(g: FloatArray) -> tuple[NDArray[np.intp], str]:
     note = 'convex hull vertices'
     if rank < g.shape[1]:
         note += f' (points span {rank} of {g.shape[1]} dimensions)'
-    return _drop_flat_vertices(z, np.sort(hull.vertices)), note
+    return _drop_flat_vertices(z, np.sort(hull.vertices), hull), note
 
 
 def hull_within_budget(rank: int, points: int) -> bool:
@@ -128,7 +128,8 @@ def hull_within_budget(rank: int, points: int) -> bool:
     return rank <= 4 or points <= HULL_POINTS.get(rank, 0)
 
 
-def _drop_flat_vertices(z: FloatArray, idx: NDArray[np.intp]) -> NDArray[np.intp]:
+def _drop_flat_vertices(z: FloatArray, idx: NDArray[np.intp],
+                        hull: ConvexHull | None = None) -> NDArray[np.intp]:
     """Drop "vertices" that lie on the hull of the others within rounding.
 
     Qhull keeps a point that sits on an edge of a grid up to rounding error (the
@@ -136,18 +137,49 @@ def _drop_flat_vertices(z: FloatArray, idx: NDArray[np.intp]) -> NDArray[np.intp
     point adds a redundant block. Keeping it would still be exact, just slower.
 
     A vertex is dropped when its l1 distance to the hull of the vertices still
-    kept is within rounding: one small linear program per vertex (HiGHS), not one
-    hull per vertex (which took 256 s for the 256 corners of an 8-cube).
+    kept is within rounding: one small linear program per vertex (HiGHS, at a
+    feasibility tolerance of 1e-10: its default 1e-7 dropped 2 vertices of the
+    zero-order-hold grid that lie 4e-10 off the others' hull), not one hull per
+    vertex (which took 256 s for the 256 corners of an 8-cube).
+
+    With the ``hull`` given, a vertex is kept without a program when a direction
+    (the mean normal of its facets) shows it beyond every other point by more than
+    the tolerance, and a program takes only the vertex's neighbours (those sharing a
+    facet with it, a dropped vertex handing its own on): a point within rounding of
+    the others' hull lies near a facet of theirs, all of whose vertices are its
+    neighbours. Dropping a vertex only moves the others further out, so neither
+    shortcut changes what is kept. The 401 points of the F-16's zero-order-hold grid:
+    1.0-1.4 s before, 0.2 s with them (``docs/numerics.md`` §11).
     """
     tol = 1e-10 * max(float(np.abs(z).max()), 1.0)
     keep = list(idx)
     r = z.shape[1]
+    near: dict[int, set[int]] | None = None
+    clear: set[int] = set()
+    if hull is not None:
+        near = {int(v): set() for v in idx}
+        normal = np.zeros((z.shape[0], r))
+        for f, eq in zip(hull.simplices, hull.equations, strict=True):
+            normal[f] += eq[:r]
+            for v in f:
+                near[int(v)].update(int(u) for u in f if u != v)
+        d = normal[idx] / np.maximum(np.linalg.norm(normal[idx], axis=1), 1e-300)[:, None]
+        reach = d @ z.T                                                # (vertices, points)
+        own = reach[np.arange(idx.size), idx]
+        reach[np.arange(idx.size), idx] = -np.inf
+        clear = {int(v) for v, m in zip(idx, own - reach.max(axis=1), strict=True)
+                 if m > 10 * tol}
     for v in list(keep):
         if len(keep) <= r + 1:
             break
-        rest = [i for i in keep if i != v]
-        if _distance_to_hull(z[rest], z[v]) <= tol:
+        if v in clear:
+            continue
+        rest = [i for i in keep if i != v] if near is None else sorted(near[v] & set(keep))
+        if rest and _distance_to_hull(z[rest], z[v]) <= tol:
             keep.remove(v)
+            if near is not None:
+                for u in near[v]:
+                    near[u] |= near[v] - {u}
     return np.array(sorted(keep), dtype=np.intp)
 
 
@@ -161,7 +193,10 @@ def _distance_to_hull(pts: FloatArray, x: FloatArray) -> float:
     a_eq[:r, k + r:] = -np.eye(r)
     a_eq[r, :k] = 1.0
     cost = np.concatenate([np.zeros(k), np.ones(2 * r)])
-    res = linprog(cost, A_eq=a_eq, b_eq=np.append(x, 1.0), bounds=(0, None), method='highs')
+    # HiGHS's default feasibility tolerance (1e-7) is far above the 1e-10 that decides.
+    res = linprog(cost, A_eq=a_eq, b_eq=np.append(x, 1.0), bounds=(0, None), method='highs',
+                  options={'primal_feasibility_tolerance': 1e-10,
+                           'dual_feasibility_tolerance': 1e-10})
     return float(res.fun) if res.status == 0 else math.inf
 
 
