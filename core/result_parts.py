@@ -100,6 +100,13 @@ class Verification(Record):
     lower_bound_trace_p, riccati_lmi_residual, gain_fit, ems_stabilising, theorem1_rho
         The PC lower-bound design: tr P̄, the Riccati LMI's residual, how K was fitted,
         and whether Theorem 1 certifies the fitted gain (with its ρ).
+    skipped
+        The checks that the time budget after the design had no room for
+        (:mod:`~pc_robust_ros.core.budget`), each with why: ``verification``,
+        ``expected_cost``, ``lmi_on_set``, ``scenario_support``, ``worst_case_reference``.
+    design_time_s, certified_region_s, checks_time_s
+        The design's time (pose, solve, certificate and certified region), the certified
+        region's part of it, and the checks' time after it.
     """
 
     max_real_eig: float | None = key(number)
@@ -131,6 +138,10 @@ class Verification(Record):
     gain_fit: str | None = key(text)
     ems_stabilising: bool | None = key(boolean)
     theorem1_rho: float | None = key(number)
+    skipped: dict[str, str] | None = key(mapping(text))
+    design_time_s: float | None = key(number)
+    certified_region_s: float | None = key(number)
+    checks_time_s: float | None = key(number)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -33,6 +33,7 @@ Formulations
 from __future__ import annotations
 
 import math
+import time
 from collections import OrderedDict
 from collections.abc import Callable
 from functools import partial
@@ -41,6 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .budget import Budget, BudgetError
 from .errors import DesignError, PcRobustError, SynthesisError
 from .galerkin import GalerkinModel
 from .lower_bound import lower_bound_design
@@ -118,7 +120,8 @@ def galerkin_closed_loop(gal: GalerkinModel, K: FloatArray) -> FloatArray:
 
 
 def _certificate_on_set(vset: VerificationSet, sc: Scaling, Yz: FloatArray, Wz: FloatArray,
-                        alpha: float, lmi: Lmi) -> tuple[float, float]:
+                        alpha: float, lmi: Lmi, budget: Budget | None = None
+                        ) -> tuple[float, float]:
     """Return the largest eigenvalue of the per-Δ LMI on the verification set.
 
     Also returns the fraction of the set where the LMI holds.
@@ -127,6 +130,9 @@ def _certificate_on_set(vset: VerificationSet, sc: Scaling, Yz: FloatArray, Wz: 
     model = vset.model
     Zc = Yz @ sc.Cz @ sc.Cz.T @ Yz + Wz.T @ Wz if lmi is Lmi.COST else 0.0 * Yz
     for A, B in vset.batches():
+        if budget is not None:
+            budget.check('the LMI check on the verification set', sum(map(len, lams)),
+                         vset.points.shape[0])
         AY = sc.A(A) @ Yz + sc.B(B) @ Wz
         if model.discrete:
             # -[[ρ² Y - Z, (AY + BW)ᵀ], [AY + BW, Y]] ⪯ 0 (blocks module docstring).
@@ -161,7 +167,7 @@ def region_of(model: UncertainModel, problem: Problem) -> tuple[dict[str, Any], 
 
 
 def _region(model: UncertainModel, problem: Problem, P: FloatArray, K: FloatArray,
-            alpha: float) -> tuple[dict[str, Any], float | None]:
+            alpha: float, budget: Budget | None = None) -> tuple[dict[str, Any], float | None]:
     """Return the certified region and mass: by a hull argument, or on a seeded sample.
 
     For non-affine dependence the LMI is affine in the coefficients g(Δ), not in Δ:
@@ -178,7 +184,7 @@ def _region(model: UncertainModel, problem: Problem, P: FloatArray, K: FloatArra
     else:
         why = 'the dependence on Δ is not affine, so no hull of points covers a set of Δ'
 
-    cert = sampled_certificate(model, P, K, alpha)
+    cert = sampled_certificate(model, P, K, alpha, budget=budget)
     return cert.region(why), cert.fraction
 
 
@@ -186,23 +192,36 @@ _WORST_CASE: OrderedDict[tuple[str, Objective, float], tuple[float, float] | str
     OrderedDict()
 
 
-def worst_case_reference(model: UncertainModel, objective: Objective, alpha: float
-                         ) -> tuple[float, float] | str:
+def worst_case_reference(model: UncertainModel, objective: Objective, alpha: float,
+                         time_limit: float = math.inf) -> tuple[float, float] | str:
     """Return tr Y and tr P of the worst-case design of a model, or why it was not computed.
 
     Solved once per (model, objective, decay rate) and kept: every design of a
-    bounded model compares itself with it.
+    bounded model compares itself with it. A reference that does not finish within
+    ``time_limit`` seconds is reported as skipped (and not cached: a later call may
+    have the time).
     """
     key = (model.hash, objective, alpha)
     if key not in _WORST_CASE:
+        started = time.perf_counter()
         try:
-            r = synthesize(model, Method.WORST_CASE, objective=objective, decay_rate=alpha,
-                           worst_case_reference=False, verify=False)
+            # Only its tr Y and tr P are used: no verification, no certified region (for a
+            # zero-order-hold model that is a sampled certificate of 20000 held plants,
+            # half the reference's time at T = 0.4 s).
+            problem = pose(model, Method.WORST_CASE)
+            solved = optimal_gain(model, problem, objective, alpha, 'auto',
+                                  time_limit=time_limit - (time.perf_counter() - started))
+            r = finish(model, problem, solved, order=0, samples=0, seed=0, theorem=3,
+                       scenario_beta=1e-6, verify=False, worst_case_reference=False,
+                       certify_region=False)
         except SynthesisError as exc:
             _WORST_CASE[key] = f'not computed: {exc}'
         except MemoryError as exc:
             _WORST_CASE[key] = f'not computed: out of memory ({exc})'
         else:
+            if not r.ok and time.perf_counter() - started >= time_limit:
+                return (f'skipped: the worst-case design did not end within the '
+                        f'{time_limit:.3g} s left of the time budget of the checks')
             _WORST_CASE[key] = ((r.trace_y, float(np.trace(r.P))) if r.ok  # type: ignore
                                 else f'not computed: the worst-case design is {r.status}')
         if len(_WORST_CASE) > _WORST_CASE_CACHE:
@@ -211,9 +230,9 @@ def worst_case_reference(model: UncertainModel, objective: Objective, alpha: flo
 
 
 def _worst_case_gap(model: UncertainModel, objective: Objective, alpha: float, trace_y: float,
-                    trace_p: float) -> tuple[float | None, str]:
+                    trace_p: float, time_limit: float = math.inf) -> tuple[float | None, str]:
     """Return how much less conservative than the worst case a design is (>= 0), or why not."""
-    wc = worst_case_reference(model, objective, alpha)
+    wc = worst_case_reference(model, objective, alpha, time_limit)
     if isinstance(wc, str):
         return None, wc
     if objective is Objective.TRACE_Y:
@@ -358,6 +377,7 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
     >>> r.status, round(r.trace_y, 3)
     ('optimal', 733.081)
     """
+    started = time.perf_counter()
     check_design(model, method, order=order, truncation=truncation, samples=samples,
                  theorem=theorem, objective=objective, decay_rate=decay_rate,
                  maximize_decay=maximize_decay, formulation=formulation, solver=solver,
@@ -395,7 +415,7 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
     return finish(model, problem, solved, order=order, samples=samples, seed=seed,
                   theorem=theorem, scenario_beta=scenario_beta, verify=verify,
                   worst_case_reference=worst_case_reference, resolve=resolve,
-                  no_support=why)
+                  no_support=why, started=started)
 
 
 #: A certified region and its mass, from the certificate P, the gain K and the rate alpha.
@@ -405,14 +425,17 @@ RegionOf = Callable[[FloatArray, FloatArray, float], tuple[dict[str, Any], float
 def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: int,
            samples: int, seed: int, theorem: int, scenario_beta: float, verify: bool,
            worst_case_reference: bool, region: RegionOf | None = None,
-           resolve: Callable[[Problem], Solved] | None = None, no_support: str = ''
-           ) -> SynthesisResult:
+           resolve: Callable[[Problem], Solved] | None = None, no_support: str = '',
+           certify_region: bool = True, started: float | None = None) -> SynthesisResult:
     """Check the certificate of a solve, verify the gain, and describe it all.
 
     ``region``, when given, names the certified region and its mass in place of
     the hull argument of :func:`region_of` (a coverage design knows its box).
     ``resolve`` solves a Monte-Carlo design on other samples, to count its support
-    constraints (else ``no_support`` says why they are not counted).
+    constraints (else ``no_support`` says why they are not counted). With ``started``
+    (when the call began), the checks after the design share the time budget of
+    :mod:`~pc_robust_ros.core.budget`; what it has no room for is named in
+    ``verification['skipped']`` with why.
     """
     att, alpha, method = solved.attempt, solved.alpha, problem.method
     notes = list(problem.notes) + list(solved.notes)
@@ -464,13 +487,21 @@ def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: in
                 f'the solution certifies decay rate {cert_alpha:.6g}, not the {alpha:g} asked '
                 'for: P = Y^-1 is too ill-conditioned to be a certificate', *att.log]),
             scenario_epsilon=eps, **base)
+    budget = Budget(time.perf_counter() - started) if started is not None else \
+        Budget.unlimited()
+    skipped: dict[str, str] = {}
     verification: dict[str, Any] = {}
     if verify:
         vset = verification_set(model)
-        verification = verify_gain(model, K, vset)
-        lam, frac = _certificate_on_set(vset, sc, Yz, Wz, alpha, solved.lmi)
-        verification['lmi_max_eig_on_set'] = lam
-        verification['lmi_holds_fraction'] = frac
+        try:
+            verification = verify_gain(model, K, vset, budget)
+            skipped.update(verification.pop('skipped', {}))
+            lam, frac = _certificate_on_set(vset, sc, Yz, Wz, alpha, solved.lmi, budget)
+            verification['lmi_max_eig_on_set'] = lam
+            verification['lmi_holds_fraction'] = frac
+        except BudgetError as exc:
+            skipped['verification' if 'max_real_eig' not in verification else
+                    'lmi_on_set'] = str(exc)
     verification['lmi_residual'] = att.program.sdp.max_eig(att.outcome.x)  # type: ignore
     verification['certificate_tol'] = CERTIFICATE_TOL
     verification['decay_rate_requested'] = alpha
@@ -488,18 +519,41 @@ def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: in
     if notes:
         verification['warnings'] = notes
 
-    region, mass = (region or partial(_region, model, problem))(P, K, alpha)
+    region_: dict[str, Any]
+    mass: float | None = None
+    if not certify_region:
+        region_ = {'kind': 'none', 'description': 'not computed (a reference design)'}
+    else:
+        try:
+            region_, mass = (region or partial(_region, model, problem, budget=budget))(
+                P, K, alpha)
+        except BudgetError as exc:
+            skipped['certified_mass'] = str(exc)
+            region_ = {'kind': 'none', 'description': f'not computed: {exc}',
+                       'mass_method': 'skipped'}
     gap = None
     if not worst_case_reference:
         verification['worst_case_reference'] = 'skipped (worst_case_reference is false)'
     elif method is not Method.WORST_CASE and theorem == 3 and model.bounded:
-        gap, verification['worst_case_reference'] = _worst_case_gap(
-            model, solved.objective, alpha, float(np.trace(Y)), float(np.trace(P)))
+        if budget.left() <= 0:
+            verification['worst_case_reference'] = (
+                'skipped: no time was left of the time budget of the checks')
+        else:
+            gap, verification['worst_case_reference'] = _worst_case_gap(
+                model, solved.objective, alpha, float(np.trace(Y)), float(np.trace(P)),
+                time_limit=budget.left())
+        if verification['worst_case_reference'].startswith('skipped'):
+            skipped['worst_case_reference'] = verification['worst_case_reference']
+    if skipped:
+        verification['skipped'] = skipped
+    if started is not None:
+        verification['design_time_s'] = budget.design_s
+        verification['checks_time_s'] = time.perf_counter() - budget.start
     reason = '; '.join(notes + ([f'after {"; ".join(att.log[:-1])}'] if len(att.log) > 1
                                 else []))
     return SynthesisResult(
         K=K, P=P, Y=Y, W=W, trace_y=float(np.trace(Y)), p_norm=float(np.linalg.norm(P, 2)),
         alpha=cert_alpha, status=Status.OPTIMAL, reason=reason, verification=verification,
-        worst_case_gap=gap, certified_region=region, certified_mass=mass,
+        worst_case_gap=gap, certified_region=region_, certified_mass=mass,
         scenario_epsilon=eps, scenario=scenario,
         points=None if problem.points is None else problem.points.g, **base)

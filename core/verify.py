@@ -18,6 +18,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from .budget import Budget, BudgetError
 from .model import UncertainModel
 from .pc import generate_expansion
 
@@ -157,8 +158,8 @@ def lyapunov_solutions(Acl: FloatArray, QK: FloatArray) -> tuple[FloatArray, NDA
     return P, stable
 
 
-def expected_cost(model: UncertainModel, K: FloatArray, nodes_per_dim: int | None = None
-                  ) -> tuple[float, str]:
+def expected_cost(model: UncertainModel, K: FloatArray, nodes_per_dim: int | None = None,
+                  budget: Budget | None = None) -> tuple[float, str]:
     """Return E[tr P_Δ(K)], the expected cost for E[x0 x0^T] = I, and how it was computed.
 
     ``P_Δ`` solves ``(A + BK)^T P + P (A + BK) + Q + K^T R K = 0`` at each Δ (in
@@ -166,6 +167,11 @@ def expected_cost(model: UncertainModel, K: FloatArray, nodes_per_dim: int | Non
     ``Σ_k x_kᵀQx_k + u_kᵀRu_k``). The
     expectation uses a tensor Gauss rule of the model's density (64 nodes for
     one parameter). Infinite when the gain destabilises any quadrature node.
+
+    Raises
+    ------
+    BudgetError
+        When ``budget`` runs out between chunks of nodes.
     """
     QK = model.Q + K.T @ model.R @ K
     if nodes_per_dim is None:
@@ -178,6 +184,8 @@ def expected_cost(model: UncertainModel, K: FloatArray, nodes_per_dim: int | Non
     step = chunk_size(n ** 4 + 4 * n * n)
     traces = np.empty(nodes.shape[0])
     for i in range(0, nodes.shape[0], step):
+        if budget is not None:
+            budget.check('the expected cost', i, nodes.shape[0])
         solve = stein_solutions if model.discrete else lyapunov_solutions
         P, stable = solve(model.closed_loop(K, nodes[i:i + step]), QK)
         traces[i:i + step] = np.where(stable, np.trace(np.nan_to_num(P), axis1=1, axis2=2),
@@ -224,9 +232,13 @@ def verification_set(model: UncertainModel) -> VerificationSet:
     return VerificationSet(model, pts, desc)
 
 
-def verify_gain(model: UncertainModel, K: FloatArray, vset: VerificationSet | None = None
-                ) -> dict[str, Any]:
+def verify_gain(model: UncertainModel, K: FloatArray, vset: VerificationSet | None = None,
+                budget: Budget | None = None) -> dict[str, Any]:
     """Check a gain over the model's support (on ``vset``, from :func:`verification_set`).
+
+    With a ``budget``, the stability check stops (:class:`BudgetError`) when it runs out,
+    and the expected cost is then left out (None, its method saying why, and
+    ``skipped['expected_cost']``).
 
     Returns
     -------
@@ -238,11 +250,21 @@ def verify_gain(model: UncertainModel, K: FloatArray, vset: VerificationSet | No
     """
     vset = vset if vset is not None else verification_set(model)
     discrete = model.discrete
-    mre = np.concatenate([stability_measure(A + B @ K, discrete) for A, B in vset.batches()])
+    parts = []
+    for A, B in vset.batches():
+        if budget is not None:
+            budget.check('the verification', sum(p.size for p in parts), vset.points.shape[0])
+        parts.append(stability_measure(A + B @ K, discrete))
+    mre = np.concatenate(parts)
     i = int(np.argmax(mre))
-    cost, how = expected_cost(model, K)
+    skipped = {}
+    try:
+        cost, how = expected_cost(model, K, budget=budget)
+    except BudgetError as exc:
+        cost, how = None, f'skipped: {exc}'
+        skipped['expected_cost'] = str(exc)
     limit = 1.0 if discrete else 0.0
-    return {
+    out = {
         'max_real_eig': None if discrete else float(mre[i]),
         'max_spectral_radius': float(mre[i]) if discrete else None,
         'argmax_delta': vset.points[i].tolist(),
@@ -252,6 +274,9 @@ def verify_gain(model: UncertainModel, K: FloatArray, vset: VerificationSet | No
         'expected_cost': cost,
         'expected_cost_method': how,
     }
+    if skipped:
+        out['skipped'] = skipped
+    return out
 
 
 def chunk_size(per_item: int) -> int:
@@ -351,7 +376,8 @@ def cost_lmi_max(model: UncertainModel, P: FloatArray, K: FloatArray, alpha: flo
 
 def sampled_certificate(model: UncertainModel, P: FloatArray, K: FloatArray, alpha: float,
                         samples: int = CERTIFICATE_SAMPLES, seed: int = CERTIFICATE_SEED,
-                        confidence: float = CONFIDENCE, cost: bool = False
+                        confidence: float = CONFIDENCE, cost: bool = False,
+                        budget: Budget | None = None
                         ) -> SampledCertificate:
     """Check a certificate P of a gain K on a seeded sample of plants, in chunks.
 
@@ -360,6 +386,7 @@ def sampled_certificate(model: UncertainModel, P: FloatArray, K: FloatArray, alp
     ``-λ_max(P^-½ (A_cl^T P + P A_cl) P^-½)`` (:func:`decay_rates`, which also
     covers discrete time), is at least ``alpha`` (to 1e-9). With ``cost``, when
     Theorem 3's LMI holds there (:func:`cost_lmi_max` <= 1e-9): the cost bound too.
+    With a ``budget``, it stops (:class:`BudgetError`) when that runs out between chunks.
     """
     rng = np.random.default_rng(seed)
     delta = np.column_stack([p.density.sample(rng, samples) for p in model.parameters])
@@ -369,6 +396,8 @@ def sampled_certificate(model: UncertainModel, P: FloatArray, K: FloatArray, alp
     step = chunk_size(4 * n * n)
     limit = 1.0 if model.discrete else 0.0
     for i in range(0, samples, step):
+        if budget is not None:
+            budget.check('the sampled certificate', i, samples)
         Acl = model.closed_loop(K, delta[i:i + step])
         rate = decay_rates(P, Acl, model.sample_time)
         if cost:

@@ -222,10 +222,14 @@ def _print_verification(v: Verification) -> None:
         stable = 'robustly stable' if v.robustly_stable else 'NOT stable everywhere'
         print(f'  verification  {measure[0]} = {measure[1]:.6g} on the '
               f'{v.verification_set}: {stable}')
-        print(f'                E[tr P_Δ(K)] = {v.expected_cost:.6g} '
-              f'({v.expected_cost_method}{"; Stein equations" if discrete else ""})')
+        if v.expected_cost is not None:
+            print(f'                E[tr P_Δ(K)] = {v.expected_cost:.6g} '
+                  f'({v.expected_cost_method}{"; Stein equations" if discrete else ""})')
     if v.lmi_residual is not None:
         print(f'                LMI residual (largest eigenvalue) {v.lmi_residual:.3g}')
+    for part, why in (v.skipped or {}).items():
+        # The checks after a design share a time budget (core/budget.py).
+        print(f'  skipped       {part.replace("_", " ")}: {why}')
 
 
 def _print_coverage(cov: Coverage, r: SynthesisResult) -> None:
