@@ -32,7 +32,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from .factored import FactoredGroup, ScaledGroup, symmetrised
+from .factored import FactoredGroup, ScaledGroup, schur_complement, symmetrised
 from .names import Status
 from .sdp import SDP, SolveOutcome
 from .subspace import FEASIBILITY_TOL
@@ -140,7 +140,7 @@ def solve_structured(sdp: SDP, time_limit: float = 600.0) -> SolveOutcome:
             k += g.count
         scaled: list[ScaledGroup] = [g.scaled(Q) for g, Q in zip(blocks.groups, Qs,
                                                                  strict=True)]
-        H = sum((s.schur() for s in scaled), np.zeros((nvar, nvar)))
+        H = schur_complement(scaled)
         t1 = time.perf_counter()
         try:
             cf = sla.cho_factor(H, check_finite=False)

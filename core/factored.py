@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 from .sdp import BlockGroup, svec_indices
 
 __all__ = ['Term', 'Embedding', 'FactoredGroup', 'ScaledGroup', 'sym_index', 'full_index',
-           'symmetrised']
+           'symmetrised', 'schur_complement']
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -124,16 +124,32 @@ class _Stacked:
         return int(self.G.shape[-1])
 
     @cached_property
-    def segments(self) -> tuple[IntArray, IntArray, IntArray]:
-        """Return the entries sorted by coordinate, where each coordinate starts, and which.
+    def folds(self) -> tuple[IntArray, tuple[tuple[IntArray, IntArray], ...]]:
+        """Return the coordinates of the entries and, per occurrence, where they sit.
 
         A symmetric variable's (a, b) and (b, a) share a coordinate: a Schur block over
-        entries folds into coordinates by summing these segments (``np.add.reduceat``).
+        entries folds into coordinates by adding, for each coordinate, the rows (or
+        columns) of its first entry, then of its second, ... (``(positions, entries)``
+        per occurrence). Over (2n + m) n entries of each side, that is 8x faster than
+        ``np.add.reduceat`` after sorting and 3x faster than a sparse product.
         """
         idx = self.index.reshape(-1)
-        order = np.argsort(idx, kind='stable')
-        coords, starts = np.unique(idx[order], return_index=True)
-        return order, starts, coords
+        coords, inverse = np.unique(idx, return_inverse=True)
+        seen = np.zeros(coords.size, dtype=np.intp)
+        levels: list[tuple[list[int], list[int]]] = []
+        for e, ci in enumerate(inverse):
+            k = int(seen[ci])
+            if k == len(levels):
+                levels.append(([], []))
+            levels[k][0].append(int(ci))
+            levels[k][1].append(e)
+            seen[ci] += 1
+        out = [(np.array(pos, dtype=np.intp), np.array(ent, dtype=np.intp))
+               for pos, ent in levels]
+        first = np.empty(coords.size, dtype=np.intp)
+        first[out[0][0]] = out[0][1]                # every coordinate has a first entry
+        out[0] = (np.arange(coords.size, dtype=np.intp), first)
+        return coords, tuple(out)
 
 
 @dataclass(frozen=True)
@@ -262,18 +278,6 @@ class FactoredGroup:
             parts.append((s, g, u))
         return ScaledGroup(self, tuple(parts))
 
-    def working_bytes(self) -> int:
-        """Return the memory a structured Schur-complement step of this group needs, about."""
-        J, K = self.count, self.size
-        total = 8 * J * K * K * 6  # the slack, the dual, their scalings and a working copy
-        st = self._stacked
-        for a in st:
-            total += 8 * J * K * a.N * a.g * 3
-            for b in st:
-                total += 8 * J * a.N * b.N * (a.c * b.g + b.c * a.g + a.g * b.g + a.c * b.c)
-                total += 8 * (a.g * a.c) * (b.g * b.c) * 2
-        return total
-
 
 @dataclass(frozen=True)
 class ScaledGroup:
@@ -312,19 +316,48 @@ class ScaledGroup:
 
     def schur(self) -> FloatArray:
         """Return H_ik = Σ_j ⟨Q F_ji Qᵀ, Q F_jk Qᵀ⟩, ``(nvar, nvar)`` (module docstring)."""
-        grp = self.group
-        J = grp.count
-        H = np.zeros((grp.nvar, grp.nvar))
-        for i, (a, ga, ua) in enumerate(self.parts):
-            for b, gb, ub in self.parts[i:]:
+        return schur_complement([self])
+
+
+def schur_complement(groups: list[ScaledGroup]) -> FloatArray:
+    """Return the Schur complement Σ over the groups' blocks, ``(nvar, nvar)``.
+
+    The entries of each pair of embeddings are summed in entry space over every
+    group whose embeddings list the same variable entries (a Galerkin or node group and
+    the cost block, whose terms are in the same order), then folded into coordinates
+    once: the fold is a pass over (Σq c)² numbers, as long as the products themselves
+    for small N.
+    """
+    nvar = groups[0].group.nvar
+    acc: dict[tuple[bytes, bytes], tuple[_Stacked, _Stacked, FloatArray]] = {}
+    for sg in groups:
+        J = sg.group.count
+        for i, (a, ga, ua) in enumerate(sg.parts):
+            for b, gb, ub in sg.parts[i:]:
+                key = (b.index.tobytes(), a.index.tobytes())
                 Hu = _pair(J, a, ga, ua, b, gb, ub)        # rows: b's entries, cols: a's
-                ob, sb, cb = b.segments
-                oa, sa, ca = a.segments
-                block = np.add.reduceat(np.add.reduceat(Hu[ob], sb, axis=0)[:, oa], sa, axis=1)
-                H[np.ix_(cb, ca)] += block
-                if a is not b:
-                    H[np.ix_(ca, cb)] += block.T
-        return H
+                if key in acc:
+                    Hk = acc[key][2]
+                    Hk += Hu
+                elif (key[1], key[0]) in acc:
+                    Hk = acc[key[1], key[0]][2]
+                    Hk += Hu.T
+                else:
+                    acc[key] = (b, a, Hu)
+    H = np.zeros((nvar, nvar))
+    for (kb, ka), (b, a, Hu) in acc.items():
+        cb, levels_b = b.folds
+        ca, levels_a = a.folds
+        rows = Hu[levels_b[0][1]]       # the first entry of every coordinate: in order
+        for pos, ent in levels_b[1:]:
+            rows[pos] += Hu[ent]
+        block = rows[:, levels_a[0][1]]
+        for pos, ent in levels_a[1:]:
+            block[:, pos] += rows[:, ent]
+        H[np.ix_(cb, ca)] += block
+        if kb != ka:
+            H[np.ix_(ca, cb)] += block.T
+    return H
 
 
 def _pair(J: int, a: _Stacked, ga: FloatArray, ua: FloatArray, b: _Stacked, gb: FloatArray,
@@ -344,11 +377,9 @@ def _pair(J: int, a: _Stacked, ga: FloatArray, ua: FloatArray, b: _Stacked, gb: 
     Pba = np.matmul(ub.transpose(0, 2, 1), ga).reshape(J, Nb, cb, Na, a.g)
     X1 = Pab.transpose(2, 4, 0, 1, 3).reshape(ca * b.g, -1)           # [(l, β), (J, p, r)]
     X2 = Pba.transpose(2, 4, 0, 3, 1).reshape(cb * a.g, -1)           # [(j, α), (J, p, r)]
-    T1 = (X1 @ X2.T).reshape(ca, b.g, cb, a.g).transpose(1, 2, 3, 0)  # [β, j, α, l]
     Xq = Qab.transpose(2, 4, 0, 1, 3).reshape(a.g * b.g, -1)          # [(α, β), (J, p, r)]
     Xr = Rba.transpose(2, 4, 0, 3, 1).reshape(cb * ca, -1)            # [(j, l), (J, p, r)]
-    T2 = (Xq @ Xr.T).reshape(a.g, b.g, cb, ca).transpose(1, 2, 0, 3)  # [β, j, α, l]
-    return 2.0 * (T1 + T2).reshape(b.g * cb, a.g * ca)
+    return _combined(X1 @ X2.T, Xq @ Xr.T, ca, b.g, cb, a.g)
 
 
 def _self_pair(J: int, a: _Stacked, P: FloatArray, Q: FloatArray, R: FloatArray) -> FloatArray:
@@ -356,7 +387,7 @@ def _self_pair(J: int, a: _Stacked, P: FloatArray, Q: FloatArray, R: FloatArray)
 
     Swapping the Kronecker indices p and r maps each sum onto itself (Q and R are
     symmetric; the two P factors trade places), so the pairs p > r need not be formed:
-    half the work of the general product.
+    half the products of the general case.
     """
     N, c, g = a.N, a.c, a.g
     up, ur = np.triu_indices(N, 1)
@@ -364,19 +395,29 @@ def _self_pair(J: int, a: _Stacked, P: FloatArray, Q: FloatArray, R: FloatArray)
     # T1[(l, β), (j, α)] = Σ_pr P[p, l, r, β] P[r, j, p, α]: with x_pr = P[:, p, :, r, :]
     # it is Σ_{p<r} (x_pr x_rpᵀ + x_rp x_prᵀ) + Σ_p x_pp x_ppᵀ, a symmetric matrix.
     Pt = P.transpose(2, 4, 0, 1, 3)                                    # [l, β, J, p, r]
-    A = Pt[:, :, :, up, ur].reshape(c * g, -1)
-    B = Pt[:, :, :, ur, up].reshape(c * g, -1)
     D = Pt[:, :, :, dg, dg].reshape(c * g, -1)
-    AB = A @ B.T
-    T1 = (AB + AB.T + D @ D.T).reshape(c, g, c, g).transpose(1, 2, 3, 0)  # [β, j, α, l]
+    T1 = D @ D.T
     # T2[(α, β), (j, l)] = Σ_pr Q[p, α, r, β] R[r, j, p, l] = S + S with (α, β) and
     # (j, l) swapped, S the sum over p < r, plus the terms p = r.
     Qt = Q.transpose(2, 4, 0, 1, 3)                                    # [α, β, J, p, r]
     Rt = R.transpose(2, 4, 0, 3, 1)                                    # [j, l, J, p, r]
-    S = (Qt[:, :, :, up, ur].reshape(g * g, -1) @ Rt[:, :, :, up, ur].reshape(c * c, -1).T)
-    S = S.reshape(g, g, c, c)
-    T2 = S + S.transpose(1, 0, 3, 2) + (Qt[:, :, :, dg, dg].reshape(g * g, -1)
-                                        @ Rt[:, :, :, dg, dg].reshape(c * c, -1).T
-                                        ).reshape(g, g, c, c)
-    T2 = T2.transpose(1, 2, 0, 3)                                      # [β, j, α, l]
-    return 2.0 * (T1 + T2).reshape(g * c, g * c)
+    T2 = (Qt[:, :, :, dg, dg].reshape(g * g, -1) @ Rt[:, :, :, dg, dg].reshape(c * c, -1).T)
+    if N > 1:
+        AB = Pt[:, :, :, up, ur].reshape(c * g, -1) @ Pt[:, :, :, ur, up].reshape(c * g, -1).T
+        T1 += AB
+        T1 += AB.T
+        S = (Qt[:, :, :, up, ur].reshape(g * g, -1)
+             @ Rt[:, :, :, up, ur].reshape(c * c, -1).T).reshape(g, g, c, c)
+        T2 += S.reshape(g * g, c * c)
+        T2 += S.transpose(1, 0, 3, 2).reshape(g * g, c * c)
+    return _combined(T1, T2, c, g, c, g)
+
+
+def _combined(T1: FloatArray, T2: FloatArray, ca: int, gb: int, cb: int, ga: int
+              ) -> FloatArray:
+    """Return 2 (T1 + T2) as [(β, j), (α, l)], from T1 [(l, β), (j, α)] and T2 [(α, β), (j, l)]."""
+    out = np.empty((gb, cb, ga, ca))
+    np.add(T1.reshape(ca, gb, cb, ga).transpose(1, 2, 3, 0),
+           T2.reshape(ga, gb, cb, ca).transpose(1, 2, 0, 3), out=out)
+    out *= 2.0
+    return out.reshape(gb * cb, ga * ca)

@@ -32,9 +32,10 @@ from .model import UncertainModel
 from .names import Formulation, Method, Truncation
 from .pc import basis_size, gauss_rule, generate_expansion
 from .region import PointSet, reduce_points
-from .sdp import SDP
+from .sdp import LMI_BYTES, SDP
+from .solvers import STRUCTURED_MIN_VARIABLES
 
-__all__ = ['Problem', 'pose', 'sample_parameters', 'blocks_info']
+__all__ = ['Problem', 'pose', 'sample_parameters', 'blocks_info', 'structured_bytes']
 
 FloatArray = NDArray[np.float64]
 
@@ -45,8 +46,6 @@ _GRID_DEFAULT = 5
 GRID_POINTS_MAX = 20_000
 #: Most parameters whose support box's 2^d vertices a worst-case design imposes.
 MAX_BOX_DIM = 16
-#: Memory the coefficient arrays of one LMI may take.
-LMI_BYTES = 2 * 2**30
 
 
 @dataclass(frozen=True)
@@ -238,22 +237,52 @@ def pose(model: UncertainModel, method: Method, *, order: int = 5,
 
 
 def _check_size(model: UncertainModel, posed: _Posed, points: PointSet | None) -> None:
-    """Raise SynthesisError when the LMI's coefficient arrays would exceed LMI_BYTES."""
+    """Raise SynthesisError when the LMI's working memory would exceed LMI_BYTES.
+
+    A program of at least ``STRUCTURED_MIN_VARIABLES`` variables is solved on its
+    factors (:mod:`~pc_robust_ros.core.conelp`): its memory is the scaling and slack
+    matrices of the blocks, the blocks' factors and the Schur complement's operands
+    (:func:`structured_bytes`). A smaller one is solved on its dense coefficients: those,
+    their conic data and one working copy.
+    """
     n, m = model.n, model.m
     nvar = n * (n + 1) + m * n + n * (n + 1) // 2  # Y, Z, W and X (objective trace_p)
+    dense = posed.formulation is Formulation.DENSE
+    halves = 2 if model.discrete else 1
     if posed.gal is not None and posed.formulation is not Formulation.SPLIT:
-        k = posed.gal.terms * (n if posed.formulation is not Formulation.DENSE else 2 * n + m)
-        entries, what = nvar * k * k, f'one block of {k} ({posed.gal.terms} terms)'
+        N = posed.gal.terms
+        k = halves * N * (n if not dense else 2 * n + m)
+        blocks, what = 1, f'one block of {k} ({N} terms)'
     elif points is not None:
-        entries, what = nvar * points.count * n * n, f'{points.count} blocks of {n}'
+        N, k = 1, halves * n
+        blocks, what = points.count, f'{points.count} blocks of {k}'
     else:
         return
-    # The blocks' coefficients, their conic data and one working copy.
-    need = 3 * 8 * entries
+    program_vars = n * (n + 1) + m * n
+    if program_vars >= STRUCTURED_MIN_VARIABLES:
+        need = structured_bytes(blocks, k, halves * N, n, 2 * n + m if not dense else n + m,
+                                nvar)
+    else:
+        # The blocks' coefficients, their conic data and one working copy.
+        need = 3 * 8 * nvar * blocks * k * k
     if need > LMI_BYTES:
         raise SynthesisError(
             f'the LMI ({what}, {nvar} variables) would need about {need / 2**30:.1f} GiB, '
             f'beyond the {LMI_BYTES / 2**30:.0f} GiB budget: lower the order or the samples')
+
+
+def structured_bytes(blocks: int, size: int, kron: int, cols: int, rows: int, nvar: int
+                     ) -> int:
+    """Return the bytes a factored Schur-complement solve of J blocks needs, about.
+
+    ``size`` K of each block, ``kron`` N Kronecker blocks of ``cols`` c columns, ``rows``
+    g the stacked rows of the variables (2n + m for Y, W and Z): cvxopt's slack, dual
+    and scaling matrices with their working copies (12 K² a block), the factors and
+    their scaled copies (3 K N g), the products over the N² index pairs (4 N² c g) and
+    the Schur blocks before and after folding (5 (g c)² and 3 nvar²).
+    """
+    per_block = 12 * size * size + 3 * size * kron * rows + 4 * kron * kron * cols * rows
+    return 8 * (blocks * per_block + 5 * (rows * cols) ** 2 + 3 * nvar * nvar)
 
 
 def blocks_info(sdp: SDP, problem: Problem, model: UncertainModel) -> dict[str, Any]:

@@ -26,9 +26,12 @@ from numpy.typing import NDArray
 from .names import Status
 
 __all__ = ['BlockGroup', 'LmiGroup', 'SDP', 'SolveOutcome', 'sym_basis', 'sym_from_coords',
-           'svec_indices', 'smat']
+           'svec_indices', 'smat', 'LMI_BYTES']
 
 FloatArray = NDArray[np.float64]
+
+#: Memory one LMI's solve may take (its coefficients or its factors, and their work).
+LMI_BYTES = 2 * 2**30
 
 
 
@@ -166,6 +169,10 @@ class SDP:
     def max_eig(self, x: FloatArray) -> float:
         """Return the largest eigenvalue over all blocks at ``x``."""
         return max(g.max_eig(x) for g in self.groups)
+
+    def dense_bytes(self) -> int:
+        """Return the memory of the dense coefficients, their conic data and one copy."""
+        return 3 * 8 * self.nvar * sum(g.count * g.size * g.size for g in self.groups)
 
     def conic_data(self) -> tuple[sp.csc_matrix, FloatArray]:
         """Return ``A`` and ``b`` of ``A x + s = b``, ``s`` in the PSD cones (after equalities)."""

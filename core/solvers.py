@@ -20,7 +20,7 @@ import scipy.sparse as sp
 
 from .conelp import cvxopt_status, solve_structured
 from .names import Status
-from .sdp import SDP, SolveOutcome, smat
+from .sdp import LMI_BYTES, SDP, SolveOutcome, smat
 from .subspace import large_group, many_blocks, solve_on_points, solve_on_subspace
 
 __all__ = ['SOLVERS', 'CVXPY_PREFIX', 'solve_sdp', 'check_solver', 'cvxpy_solvers',
@@ -203,6 +203,13 @@ def solve_sdp(sdp: SDP, solver: str = 'clarabel', time_limit: float = 600.0,
     SolveOutcome
         Never raises for a solver failure; the status says what happened.
     """
+    dense = solver.startswith(CVXPY_PREFIX) or solver == 'clarabel' or (
+        solver == 'cvxopt' and not structured(sdp))
+    if dense and sdp.dense_bytes() > LMI_BYTES:
+        return SolveOutcome(Status.FAILED, None, solver, (
+            f'{solver} not tried: its dense coefficients would need about '
+            f'{sdp.dense_bytes() / 2**30:.1f} GiB, beyond the {LMI_BYTES / 2**30:.0f} GiB '
+            'budget (solver auto or cvxopt solves it on its factors)'), 0, 0.0)
     if solver.startswith(CVXPY_PREFIX):
         return _solve_cvxpy(sdp, solver[len(CVXPY_PREFIX):], time_limit)
     deadline = time.perf_counter() + time_limit
