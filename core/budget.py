@@ -1,11 +1,12 @@
 """The time budget of the checks that follow a design.
 
-A design's solve scales with the size of the LMI; the checks after it (the
-verification grid or sample, the expected cost, the certified mass, the worst-case
-reference) scale with the number of plants they look at. A call may spend on those
-checks as long as it spent on its design (at least ``REST_MIN_S``): so the whole call
-takes at most twice its design plus one chunk of work, and a check that does not
-fit is stopped, and named with why, instead of making the call slower
+A design (pose, solve, certificate and certified region: what ``verify=False,
+worst_case_reference=False`` returns) scales with the size of its LMI; the checks
+after it (the verification grid or sample, the expected cost, the LMI on that set, the
+worst-case reference) scale with the number of plants they look at. A call may spend
+on those checks as long as it spent on its design (at least ``REST_MIN_S``): so the
+whole call takes at most twice its design plus one chunk of work, and a check that
+does not fit is stopped, and named with why, instead of making the call slower
 (``docs/numerics.md`` §11).
 """
 

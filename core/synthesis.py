@@ -167,7 +167,7 @@ def region_of(model: UncertainModel, problem: Problem) -> tuple[dict[str, Any], 
 
 
 def _region(model: UncertainModel, problem: Problem, P: FloatArray, K: FloatArray,
-            alpha: float, budget: Budget | None = None) -> tuple[dict[str, Any], float | None]:
+            alpha: float) -> tuple[dict[str, Any], float | None]:
     """Return the certified region and mass: by a hull argument, or on a seeded sample.
 
     For non-affine dependence the LMI is affine in the coefficients g(Δ), not in Δ:
@@ -184,7 +184,7 @@ def _region(model: UncertainModel, problem: Problem, P: FloatArray, K: FloatArra
     else:
         why = 'the dependence on Δ is not affine, so no hull of points covers a set of Δ'
 
-    cert = sampled_certificate(model, P, K, alpha, budget=budget)
+    cert = sampled_certificate(model, P, K, alpha)
     return cert.region(why), cert.fraction
 
 
@@ -435,7 +435,7 @@ def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: in
     constraints (else ``no_support`` says why they are not counted). With ``started``
     (when the call began), the checks after the design share the time budget of
     :mod:`~pc_robust_ros.core.budget`; what it has no room for is named in
-    ``verification['skipped']`` with why.
+    ``verification['skipped']`` with why. The certified region counts as the design's.
     """
     att, alpha, method = solved.attempt, solved.alpha, problem.method
     notes = list(problem.notes) + list(solved.notes)
@@ -487,6 +487,15 @@ def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: in
                 f'the solution certifies decay rate {cert_alpha:.6g}, not the {alpha:g} asked '
                 'for: P = Y^-1 is too ill-conditioned to be a certificate', *att.log]),
             scenario_epsilon=eps, **base)
+    # The certified region is part of the design (as with verify=False); the checks
+    # after it share the time budget of core/budget.py.
+    region_: dict[str, Any]
+    mass: float | None = None
+    region_started = time.perf_counter()
+    if certify_region:
+        region_, mass = (region or partial(_region, model, problem))(P, K, alpha)
+    else:
+        region_ = {'kind': 'none', 'description': 'not computed (a reference design)'}
     budget = Budget(time.perf_counter() - started) if started is not None else \
         Budget.unlimited()
     skipped: dict[str, str] = {}
@@ -519,18 +528,6 @@ def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: in
     if notes:
         verification['warnings'] = notes
 
-    region_: dict[str, Any]
-    mass: float | None = None
-    if not certify_region:
-        region_ = {'kind': 'none', 'description': 'not computed (a reference design)'}
-    else:
-        try:
-            region_, mass = (region or partial(_region, model, problem, budget=budget))(
-                P, K, alpha)
-        except BudgetError as exc:
-            skipped['certified_mass'] = str(exc)
-            region_ = {'kind': 'none', 'description': f'not computed: {exc}',
-                       'mass_method': 'skipped'}
     gap = None
     if not worst_case_reference:
         verification['worst_case_reference'] = 'skipped (worst_case_reference is false)'
@@ -542,12 +539,14 @@ def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: in
             gap, verification['worst_case_reference'] = _worst_case_gap(
                 model, solved.objective, alpha, float(np.trace(Y)), float(np.trace(P)),
                 time_limit=budget.left())
-        if verification['worst_case_reference'].startswith('skipped'):
-            skipped['worst_case_reference'] = verification['worst_case_reference']
+        if verification['worst_case_reference'].startswith('skipped: '):
+            skipped['worst_case_reference'] = \
+                verification['worst_case_reference'][len('skipped: '):]
     if skipped:
         verification['skipped'] = skipped
     if started is not None:
         verification['design_time_s'] = budget.design_s
+        verification['certified_region_s'] = budget.start - region_started
         verification['checks_time_s'] = time.perf_counter() - budget.start
     reason = '; '.join(notes + ([f'after {"; ".join(att.log[:-1])}'] if len(att.log) > 1
                                 else []))

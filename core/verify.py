@@ -376,8 +376,7 @@ def cost_lmi_max(model: UncertainModel, P: FloatArray, K: FloatArray, alpha: flo
 
 def sampled_certificate(model: UncertainModel, P: FloatArray, K: FloatArray, alpha: float,
                         samples: int = CERTIFICATE_SAMPLES, seed: int = CERTIFICATE_SEED,
-                        confidence: float = CONFIDENCE, cost: bool = False,
-                        budget: Budget | None = None
+                        confidence: float = CONFIDENCE, cost: bool = False
                         ) -> SampledCertificate:
     """Check a certificate P of a gain K on a seeded sample of plants, in chunks.
 
@@ -386,7 +385,6 @@ def sampled_certificate(model: UncertainModel, P: FloatArray, K: FloatArray, alp
     ``-λ_max(P^-½ (A_cl^T P + P A_cl) P^-½)`` (:func:`decay_rates`, which also
     covers discrete time), is at least ``alpha`` (to 1e-9). With ``cost``, when
     Theorem 3's LMI holds there (:func:`cost_lmi_max` <= 1e-9): the cost bound too.
-    With a ``budget``, it stops (:class:`BudgetError`) when that runs out between chunks.
     """
     rng = np.random.default_rng(seed)
     delta = np.column_stack([p.density.sample(rng, samples) for p in model.parameters])
@@ -396,8 +394,6 @@ def sampled_certificate(model: UncertainModel, P: FloatArray, K: FloatArray, alp
     step = chunk_size(4 * n * n)
     limit = 1.0 if model.discrete else 0.0
     for i in range(0, samples, step):
-        if budget is not None:
-            budget.check('the sampled certificate', i, samples)
         Acl = model.closed_loop(K, delta[i:i + step])
         rate = decay_rates(P, Acl, model.sample_time)
         if cost:
