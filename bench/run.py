@@ -12,9 +12,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ORDER = ['bench_synthesis.py', 'bench_coupled.py', 'bench_discrete.py', 'bench_coverage.py',
-         'bench_service.py',
-         'bench_simulation.py',
-         'bench_runs.py', 'bench_figure.py']
+         'bench_scale.py', 'bench_service.py', 'bench_simulation.py', 'bench_runs.py',
+         'bench_figure.py']
 
 
 def main() -> int:
