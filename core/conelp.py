@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
+from scipy.linalg.lapack import dormqr
 
 from .factored import FactoredGroup, ScaledGroup, schur_complement, symmetrised
 from .names import Status
@@ -48,6 +49,31 @@ PCG_STEPS = 4
 #: Tolerances of cvxopt's stopping rules, as for the dense cvxopt backend.
 _OPTIONS = {'show_progress': False, 'abstol': 1e-8, 'reltol': 1e-8, 'feastol': 1e-8,
             'maxiters': 200, 'refinement': 1}
+
+
+class _Equalities:
+    """The equalities E x = e by the QR factorisation Eᵀ = Q [R1; 0] (Householder form)."""
+
+    def __init__(self, E: FloatArray) -> None:
+        (self._qr, self._tau), R = sla.qr(E.T, mode='raw')
+        self.p = E.shape[0]
+        self.R1 = np.triu(R[:self.p, :self.p])
+
+    def _apply(self, M: FloatArray, trans: str) -> FloatArray:
+        flat = M.ndim == 1
+        C = np.asfortranarray(M[:, None] if flat else M)
+        out, _, info = dormqr('L', trans, self._qr, self._tau, C, max(1, 64 * C.shape[1]))
+        if info != 0:
+            raise ArithmeticError(f'dormqr returned {info}')
+        return out[:, 0] if flat else out
+
+    def qt(self, M: FloatArray) -> FloatArray:
+        """Return Qᵀ M."""
+        return self._apply(M, 'T')
+
+    def q(self, M: FloatArray) -> FloatArray:
+        """Return Q M."""
+        return self._apply(M, 'N')
 
 
 class _TimeLimitError(Exception):
@@ -114,6 +140,7 @@ def solve_structured(sdp: SDP, time_limit: float = 600.0) -> SolveOutcome:
     nvar = sdp.nvar
     cscale = float(np.abs(sdp.c).max()) or 1.0
     E = None if sdp.E is None else np.atleast_2d(np.asarray(sdp.E, dtype=float))
+    eq = None if E is None else _Equalities(E)
     stats = {'schur_s': 0.0, 'cholesky_s': 0.0, 'factorizations': 0.0}
 
     def G(u: Any, v: Any, alpha: float = 1.0, beta: float = 0.0, trans: str = 'N') -> None:
@@ -142,11 +169,13 @@ def solve_structured(sdp: SDP, time_limit: float = 600.0) -> SolveOutcome:
                                                                  strict=True)]
         H = schur_complement(scaled)
         t1 = time.perf_counter()
+        if eq is not None:
+            # Only H on the null space of the equalities is factored, as in cvxopt's own
+            # 'chol' solver: there the homogeneous LMI of Theorem 1 is fixed in scale by
+            # its equality alone, and H itself turns singular along that scale.
+            H = eq.qt(eq.qt(H).T).T
         try:
-            cf = sla.cho_factor(H, check_finite=False)
-            if E is not None:
-                HA = sla.cho_solve(cf, E.T, check_finite=False)
-                cs = sla.cho_factor(E @ HA, check_finite=False)
+            cf = sla.cho_factor(H if eq is None else H[eq.p:, eq.p:], check_finite=False)
         except np.linalg.LinAlgError as exc:
             raise ArithmeticError(str(exc)) from None
         stats['schur_s'] += t1 - t0
@@ -159,13 +188,24 @@ def solve_structured(sdp: SDP, time_limit: float = 600.0) -> SolveOutcome:
                   for Q, U in zip(Qs, blocks.unpack(z), strict=True)]
             rhs = bx + sum((s.adjoint(V) for s, V in zip(scaled, Vs, strict=True)),
                            np.zeros(nvar))
-            ux = _pcg(lambda v: sum((s.adjoint(s.value(v)) for s in scaled), np.zeros(nvar)),
-                      lambda r: sla.cho_solve(cf, r, check_finite=False), rhs)
-            if E is not None:
+            def apply(v: FloatArray) -> FloatArray:
+                return sum((s.adjoint(s.value(v)) for s in scaled), np.zeros(nvar))
+
+            def precondition(r: FloatArray) -> FloatArray:
+                return sla.cho_solve(cf, r, check_finite=False)
+
+            if eq is None:
+                ux = _pcg(apply, precondition, rhs)
+            else:
+                # ux = Q [v; w]: E ux = R1ᵀ v = by fixes v; w solves the null-space part.
                 by = _view(y)
-                uy = sla.cho_solve(cs, E @ ux - by, check_finite=False)
-                ux = ux - HA @ uy
-                by[:] = uy
+                v = sla.solve_triangular(eq.R1, by, trans='T')
+                fixed = eq.q(np.concatenate([v, np.zeros(nvar - eq.p)]))
+                rt = eq.qt(rhs - apply(fixed))
+                w = _pcg(lambda u: eq.qt(apply(eq.q(np.concatenate([np.zeros(eq.p), u]))))[
+                    eq.p:], precondition, rt[eq.p:])
+                ux = fixed + eq.q(np.concatenate([np.zeros(eq.p), w]))
+                by[:] = sla.solve_triangular(eq.R1, eq.qt(rhs - apply(ux))[:eq.p])
             bx[:] = ux
             blocks.pack([s.value(ux) - V for s, V in zip(scaled, Vs, strict=True)], z)
         return solve

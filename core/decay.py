@@ -140,11 +140,13 @@ def analyze(model: UncertainModel, K: Any, method: str = 'pc', *, order: int = 5
         half = np.broadcast_to(0.5 * np.eye(big), (J, big, big))
         if discrete:
             # -[[ρ² 𝒫, A_clᵀ 𝒫], [𝒫 A_cl, 𝒫]] - t I ⪯ 0, feasible when t < 0: 𝒫's
-            # columns in the first half carry ρ² 𝒫, in the second A_clᵀ 𝒫 above 𝒫.
-            emb = (Embedding(np.arange(big), blocks_per,
-                             (Term(ip, np.concatenate([-alpha ** 2 * half, 0 * half], 1)),)),
-                   Embedding(np.arange(big, 2 * big), blocks_per,
-                             (Term(ip, np.concatenate([-At, -half], 1)),)),
+            # columns in the first half carry ρ² 𝒫, in the second A_clᵀ 𝒫 above 𝒫. One
+            # embedding of both halves, as for Theorem 3 (core/blocks.py): two of them
+            # summed its Schur complement from parts that cancel.
+            zero = np.zeros((J, big, big))
+            gp = np.concatenate([np.concatenate([-alpha ** 2 * half, zero], 2),
+                                 np.concatenate([-At, -half], 2)], 1)
+            emb = (Embedding(np.arange(2 * big), 2 * blocks_per, (Term(ip, gp),)),
                    Embedding(np.arange(2 * big), 2 * big, (Term(it, -0.5 * np.eye(2 * big)),)))
             g1 = FactoredGroup(np.zeros((J, 2 * big, 2 * big)), V.n, emb, 'nodes',
                                seed=seed(2))

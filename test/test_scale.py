@@ -268,3 +268,21 @@ def test_the_expected_cost_alone_is_left_out_when_time_runs_out(f16):
     assert v['robustly_stable'] and v['expected_cost'] is None
     assert v['skipped']['expected_cost'].startswith('the expected cost stopped after 0 of 64: ')
     assert v['expected_cost_method'] == f'skipped: {v["skipped"]["expected_cost"]}'
+
+
+def test_theorem1_on_the_factors_agrees_with_the_dense_lmi_through_cvxpy():
+    """Theorem 1 (a bisection with the equality tr P = n) of a 9-state gain on the factors
+    (46 variables), against the same bisection posed densely in cvxpy (CVXOPT); the
+    certificate P proves its rate on the Galerkin closed loop."""
+    from pc_robust_ros.core import ems_decay_rate
+    from pc_robust_ros.core.synthesis import galerkin_closed_loop
+    from pc_robust_ros.core.verify import decay_rates
+    model = robot_model(9, 2, seed=4)
+    K = synthesize(model, 'pc', order=1, **FAST).K
+    a = ems_decay_rate(model, K, order=1)
+    assert a.ok and a.solver == 'cvxopt' and a.n_variables >= STRUCTURED_MIN_VARIABLES
+    dense = ems_decay_rate(model, K, order=1, solver='cvxpy:CVXOPT')
+    assert dense.ok and a.alpha == pytest.approx(dense.alpha, rel=1e-6)
+    gal = pose(model, Method.PC, order=1).gal
+    certified = decay_rates(np.kron(np.eye(gal.terms), a.P), galerkin_closed_loop(gal, K)[None])
+    assert certified[0] >= a.alpha * (1 - 1e-6)
