@@ -44,11 +44,18 @@ FloatArray = NDArray[np.float64]
 
 #: How its outcomes name themselves: cvxopt, with the KKT solver said in the detail.
 STRUCTURED = 'cvxopt (factored Schur complement)'
-#: Conjugate-gradient steps at most per KKT solve (:func:`_pcg`).
+#: Conjugate-gradient steps at most per KKT solve (:func:`_pcg`), and the relative
+#: residual at which they stop (1e-15: all 4 steps always, and the held F-16 at order 10
+#: ended unknown after 26 iterations in one run; 1e-13: 23 iterations, optimal, and
+#: every family member as before; 1e-12: 23 instead of 19 at order 5).
 PCG_STEPS = 4
-#: Tolerances of cvxopt's stopping rules, as for the dense cvxopt backend.
+PCG_RTOL = 1e-13
+#: Tolerances of cvxopt's stopping rules, as for the dense cvxopt backend. No iterative
+#: refinement of the whole KKT system: the conjugate gradients already solve its Schur
+#: part to 1e-13, and cvxopt's refinement doubled the solves for the same iterates (9
+#: programs of the family and the F-16: the same iteration counts, 4.5 s instead of 9.6 s).
 _OPTIONS = {'show_progress': False, 'abstol': 1e-8, 'reltol': 1e-8, 'feastol': 1e-8,
-            'maxiters': 200, 'refinement': 1}
+            'maxiters': 200, 'refinement': 0}
 
 
 class _Equalities:
@@ -265,7 +272,7 @@ def _pcg(apply: Callable[[FloatArray], FloatArray],
     u = precondition(rhs)
     r = rhs - apply(u)
     best, best_norm = u, float(np.linalg.norm(r))
-    floor = 1e-15 * max(float(np.linalg.norm(rhs)), 1e-300)
+    floor = PCG_RTOL * max(float(np.linalg.norm(rhs)), 1e-300)
     z = precondition(r)
     d = z
     rz = float(r @ z)
