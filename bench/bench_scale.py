@@ -96,6 +96,8 @@ def design(method, n, p, order, kind):
             'trace_y': r.trace_y, 'design_s': statistics.median(times),
             'pose_and_solve_s': statistics.median(cores),
             'solve_s': r.solve_time_s, 'whole_s': whole, 'whole_status': str(full.status),
+            'whole_design_s': full.verification.get('design_time_s'),
+            'whole_checks_s': full.verification.get('checks_time_s'),
             'checks_skipped': full.verification.get('skipped', {}),
             'worst_case_reference': full.verification.get('worst_case_reference'),
             'blocks': [r.blocks.get('count'), max(r.blocks.get('sizes') or [0])],
