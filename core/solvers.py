@@ -3,6 +3,8 @@
 Clarabel (the default) and cvxopt (an independent interior-point solver, the
 stated fallback) read the same program; ``cvxpy:NAME`` poses it in cvxpy for
 any SDP solver that cvxpy has installed (SCS, MOSEK for a licensed user, ...).
+From ``STRUCTURED_MIN_VARIABLES`` decision variables cvxopt solves on the blocks'
+factors (:mod:`~pc_robust_ros.core.conelp`) and ``auto`` starts with it.
 A backend never raises for a solver failure: the
 :class:`~pc_robust_ros.core.sdp.SolveOutcome` says what happened, and only
 ``Status.OPTIMAL`` (Clarabel ``Solved``, cvxopt ``optimal``) counts.
@@ -190,13 +192,16 @@ def solve_sdp(sdp: SDP, solver: str = 'clarabel', time_limit: float = 600.0,
     sdp
         The program.
     solver
-        ``'clarabel'``, ``'cvxopt'`` or ``'cvxpy:NAME'`` (the program posed in cvxpy and
-        solved by its solver NAME; only cvxpy's ``optimal`` counts).
+        ``'clarabel'``, ``'cvxopt'`` (on the factors from ``STRUCTURED_MIN_VARIABLES``
+        variables) or ``'cvxpy:NAME'`` (the program posed in cvxpy and solved by its
+        solver NAME; only cvxpy's ``optimal`` counts).
     time_limit
-        Seconds before the solver stops (Clarabel only).
+        Seconds before the solver stops (Clarabel, and cvxopt on the factors, which
+        checks at each factorization; the active-subset and subspace rounds share it).
     polish
         With Clarabel, let cvxopt answer a relaxation of the active-subspace
-        method that Clarabel solves only inaccurately (:mod:`~pc_robust_ros.core.subspace`).
+        method that Clarabel solves only inaccurately (:mod:`~pc_robust_ros.core.subspace`),
+        and go first on the relaxations of an active subset of many point blocks.
 
     Returns
     -------
