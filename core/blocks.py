@@ -79,6 +79,16 @@ class Layout:
         """Return the coordinates of the entries of the q x c variable ``name`` (row-major)."""
         return full_index(self.slices[name].start, q, c)
 
+    def coef(self, name: str, mats: FloatArray) -> FloatArray:
+        """Return the dense ``(nvar, k, k)`` coefficients with ``mats`` in the slot of ``name``.
+
+        For a program held densely (:class:`~pc_robust_ros.core.sdp.BlockGroup`), as
+        the certification of a given gain on its box poses its small blocks.
+        """
+        out = np.zeros((self.n, *mats.shape[1:]))
+        out[self.slices[name]] = mats
+        return out
+
 
 @lru_cache(maxsize=32)
 def w_basis(m: int, n: int) -> FloatArray:
