@@ -25,7 +25,7 @@ __all__ = ['Budget', 'BudgetError', 'REST_MIN_S']
 REST_MIN_S = 5.0
 
 
-class BudgetError(PcRobustError):
+class BudgetError(PcRobustError, RuntimeError):
     """A check that the time budget has no room left for; the message says which and why."""
 
 

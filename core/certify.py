@@ -55,7 +55,7 @@ from .boxes import (
 from .checks import check_decay_rate, check_level, check_shape
 from .coverage import certificate_samples
 from .decay import gain_coordinates
-from .errors import DesignError, typed_value_errors
+from .errors import DesignError
 from .model import UncertainModel
 from .names import Certificate, Status
 from .region import PointSet
@@ -389,13 +389,11 @@ def certify(model: UncertainModel, K: Any, *, decay_rate: float = 0.0,
     >>> c.stability.bounds[0][0] < -0.9, c.stability.certificate
     (True, 'vertices')
     """
-    with typed_value_errors(DesignError):  # core.synthesis: see typed_value_errors
-        model = with_sample_time(model, sample_time)
+    model = with_sample_time(model, sample_time)
     K = check_shape(K, model.m, model.n, 'K')
     check_decay_rate(decay_rate)
     conf = check_level(confidence, 'confidence')
-    with typed_value_errors(DesignError):  # core.solvers: see typed_value_errors
-        check_solver(solver)
+    check_solver(solver)
     L = gain_coordinates(model, K)
     Li = np.linalg.inv(L)
     if x0 is None:

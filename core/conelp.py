@@ -33,6 +33,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 from scipy.linalg.lapack import dormqr
 
+from .errors import PcRobustError
 from .factored import FactoredGroup, ScaledGroup, schur_complement, symmetrised
 from .names import Status
 from .sdp import SDP, SolveOutcome
@@ -71,7 +72,7 @@ class _Equalities:
         C = np.asfortranarray(M[:, None] if flat else M)
         out, _, info = dormqr('L', trans, self._qr, self._tau, C, max(1, 64 * C.shape[1]))
         if info != 0:
-            raise ArithmeticError(f'dormqr returned {info}')
+            raise SingularKktError(f'dormqr returned {info}')
         return out[:, 0] if flat else out
 
     def qt(self, M: FloatArray) -> FloatArray:
@@ -83,8 +84,16 @@ class _Equalities:
         return self._apply(M, 'N')
 
 
-class _TimeLimitError(Exception):
-    """Raised inside cvxopt's iterations when the time limit is spent."""
+class _TimeLimitError(PcRobustError, RuntimeError):
+    """Raised inside cvxopt's iterations when the time limit is spent (caught here)."""
+
+
+class SingularKktError(PcRobustError, ArithmeticError, RuntimeError):
+    """A factorization of the KKT system that failed.
+
+    cvxopt's protocol for a ``kktsolver``: an ArithmeticError while factoring makes
+    ``conelp`` end with a singular KKT matrix (or retry from its starting point).
+    """
 
 
 def _view(m: Any) -> FloatArray:
@@ -184,7 +193,7 @@ def solve_structured(sdp: SDP, time_limit: float = 600.0) -> SolveOutcome:
         try:
             cf = sla.cho_factor(H if eq is None else H[eq.p:, eq.p:], check_finite=False)
         except np.linalg.LinAlgError as exc:
-            raise ArithmeticError(str(exc)) from None
+            raise SingularKktError(str(exc)) from None
         stats['schur_s'] += t1 - t0
         stats['cholesky_s'] += time.perf_counter() - t1
         stats['factorizations'] += 1

@@ -15,7 +15,7 @@ import math
 from typing import Any
 
 from .coverage import coverage_design
-from .errors import DesignError, typed_value_errors
+from .errors import DesignError
 from .model import UncertainModel
 from .names import Formulation, Method, choice
 from .result import SynthesisResult
@@ -113,9 +113,7 @@ def design(model: UncertainModel, method: str = 'pc', *, coverage: float = 0.0,
     """
     c = check_coverage(coverage)
     if c == 0:
-        with typed_value_errors(DesignError):  # core.synthesis: see typed_value_errors
-            return synthesize(model, method, **options)
+        return synthesize(model, method, **options)
     check_coverage_request(method, c, **options)
-    with typed_value_errors(DesignError):  # core.synthesis: see typed_value_errors
-        return coverage_design(model, c, confidence=confidence,
-                               **{k: options[k] for k in _PASSED if k in options})
+    return coverage_design(model, c, confidence=confidence,
+                           **{k: options[k] for k in _PASSED if k in options})

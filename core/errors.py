@@ -25,11 +25,8 @@ the messages in them), ``CompareError`` (runs that cannot be compared) and
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
-
 __all__ = ['PcRobustError', 'ArgumentError', 'ModelError', 'DesignError', 'SynthesisError',
-           'ResultError', 'typed_value_errors']
+           'ResultError']
 
 
 class PcRobustError(Exception):
@@ -54,22 +51,3 @@ class SynthesisError(PcRobustError, RuntimeError):
 
 class ResultError(PcRobustError, ValueError):
     """A result or report (JSON) that does not read as one; the message names the key."""
-
-
-@contextmanager
-def typed_value_errors(error: type[PcRobustError]) -> Iterator[None]:
-    """Re-raise a bare ValueError of the block as ``error`` (same message); others pass.
-
-    Temporary, and only at the calls into the solver-path modules of the ``scale``
-    branch (``synthesis``, ``problem``, ``theorems``, ``decay``, ``solvers``), which
-    still raise bare ValueError for bad arguments until they are converted themselves
-    (issue 23): the command line and the nodes catch :class:`PcRobustError` only.
-    Only ValueError itself is converted; its subclasses (numpy's LinAlgError, a
-    UnicodeDecodeError) are no deliberate raise and pass as they are.
-    """
-    try:
-        yield
-    except ValueError as exc:
-        if type(exc) is not ValueError:
-            raise
-        raise error(str(exc)) from exc

@@ -21,6 +21,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .conelp import cvxopt_status, solve_structured
+from .errors import DesignError
 from .names import Status
 from .sdp import LMI_BYTES, SDP, SolveOutcome, smat
 from .subspace import large_group, many_blocks, solve_on_points, solve_on_subspace
@@ -224,7 +225,7 @@ def solve_sdp(sdp: SDP, solver: str = 'clarabel', time_limit: float = 600.0,
 
     backend = _BACKENDS.get(solver)
     if backend is None:
-        raise ValueError(f'solver must be one of {", ".join(SOLVERS)} or cvxpy:NAME, '
+        raise DesignError(f'solver must be one of {", ".join(SOLVERS)} or cvxpy:NAME, '
                          f'got {solver!r}')
     if solver == 'cvxopt' and structured(sdp) and many_blocks(sdp) is not None:
         # Many point blocks: cvxopt loops over its cones in Python, so impose an active
@@ -334,23 +335,23 @@ def cvxpy_solvers() -> list[str]:
 
 
 def check_solver(solver: str) -> str:
-    """Return ``solver`` if it names a backend, or raise ValueError naming the field.
+    """Return ``solver`` if it names a backend, or raise DesignError naming the field.
 
     ``auto``, ``clarabel``, ``cvxopt``, or ``cvxpy:NAME`` for an SDP solver that
     cvxpy has installed (``cvxpy:CLARABEL``, ``cvxpy:SCS``, ``cvxpy:MOSEK``, ...).
     """
     if not isinstance(solver, str):
-        raise ValueError(f'solver must be a string, got {solver!r}')
+        raise DesignError(f'solver must be a string, got {solver!r}')
     if solver in ('auto', *SOLVERS):
         return solver
     if solver.startswith(CVXPY_PREFIX):
         name = solver[len(CVXPY_PREFIX):]
         installed = cvxpy_solvers()
         if name not in installed:
-            raise ValueError(f'solver {solver!r}: cvxpy has no SDP solver {name!r} installed '
+            raise DesignError(f'solver {solver!r}: cvxpy has no SDP solver {name!r} installed '
                              f'here; installed: {", ".join(installed) or "none"}')
         return solver
-    raise ValueError(f'solver must be auto, clarabel, cvxopt or cvxpy:NAME, got {solver!r}')
+    raise DesignError(f'solver must be auto, clarabel, cvxopt or cvxpy:NAME, got {solver!r}')
 
 
 _BACKENDS = {'clarabel': _solve_clarabel, 'cvxopt': _solve_cvxopt}

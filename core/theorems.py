@@ -35,7 +35,7 @@ from .blocks import (
     psd_block,
 )
 from .chain import Attempt, Program, solve_chain
-from .errors import SynthesisError
+from .errors import DesignError, SynthesisError
 from .factored import FactoredGroup
 from .model import UncertainModel
 from .names import Formulation, Lmi, Objective, Status
@@ -104,7 +104,7 @@ def theorem3_program(model: UncertainModel, problem: Problem, sc: Scaling,
     nY = n * (n + 1) // 2
     dense = problem.formulation is Formulation.DENSE
     if dense and model.discrete:
-        raise ValueError("formulation 'dense' is the continuous-time LMI as written; a "
+        raise DesignError("formulation 'dense' is the continuous-time LMI as written; a "
                          'discrete-time design uses auto, split or coupled')
     sizes = {'y': nY, 'w': m * n}
     if not dense:

@@ -14,7 +14,6 @@ import importlib
 import inspect
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from pc_robust_ros.core.errors import (
@@ -23,7 +22,6 @@ from pc_robust_ros.core.errors import (
     ModelError,
     PcRobustError,
     SynthesisError,
-    typed_value_errors,
 )
 
 REPO = Path(__file__).resolve().parents[1]
@@ -42,14 +40,6 @@ FORBIDDEN_BUILTINS = frozenset(
 
 #: The error modules: they define the types (they raise none of the builtins either).
 ERROR_MODULES = frozenset({'core/errors.py', 'pc_robust_ros/runs/errors.py'})
-
-#: TEMPORARY: the solver-path modules of the scale branch (issue 20), which still raise
-#: bare ValueError; the lead converts them after that branch lands (issue 23). Until then
-#: their callers at the nodes' and the CLI's edge go through typed_value_errors.
-SCALE_BRANCH = frozenset(f'core/{m}.py' for m in (
-    'blocks', 'chain', 'decay', 'problem', 'region', 'sdp', 'solvers', 'subspace',
-    'synthesis', 'theorems', 'verify', 'budget', 'conelp', 'factored'))
-
 
 def sources() -> list[Path]:
     """Return every module of the package's source tree, core included."""
@@ -107,9 +97,6 @@ def test_no_deliberate_raise_of_a_builtin_exception(path):
     if rel in ERROR_MODULES:
         return
     found = builtin_raises(path.read_text(), rel)
-    if rel in SCALE_BRANCH and found:
-        pytest.skip(f'{rel}: the scale branch\'s, converted after it lands ({len(found)} '
-                    'bare raises)')
     assert not found, f'{rel}: ' + ', '.join(f'line {ln}: raise {name}' for ln, name in found) \
         + ' (raise a PcRobustError subclass that names the field)'
 
@@ -150,18 +137,6 @@ def test_the_kinds_of_core():
     assert issubclass(ModelError, ValueError) and issubclass(SynthesisError, RuntimeError)
     for kind in (ArgumentError, DesignError, ModelError, SynthesisError):
         assert issubclass(kind, PcRobustError)
-
-
-def test_typed_value_errors_converts_only_a_bare_value_error():
-    with pytest.raises(DesignError, match='^order must be >= 0$') as info:
-        with typed_value_errors(DesignError):
-            raise ValueError('order must be >= 0')  # as the solver path still does
-    assert type(info.value.__cause__) is ValueError
-    # A subclass (numpy's LinAlgError) is no deliberate raise: it passes as it is.
-    with pytest.raises(np.linalg.LinAlgError), typed_value_errors(DesignError):
-        np.linalg.inv(np.zeros((2, 2)))
-    with pytest.raises(ModelError), typed_value_errors(DesignError):
-        raise ModelError('a typed error passes')
 
 
 def test_the_cli_reports_ours_and_lets_a_bug_surface(monkeypatch, capsys):

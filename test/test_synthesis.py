@@ -250,9 +250,8 @@ def test_wrong_shaped_gain_is_rejected(f16):
     ({'order': -1}, 'order must be an integer >= 0', DesignError),
     ({'method': 'mc', 'samples': 0}, 'samples must be an integer >= 1', DesignError),
     ({'formulation': 'sparse'}, 'formulation must be one of', DesignError),
-    # core.problem (the scale branch's) still raises a bare ValueError here.
     ({'method': 'mc', 'formulation': 'dense'}, "formulation 'dense' applies to method pc only",
-     ValueError),
+     DesignError),
 ])
 def test_bad_arguments_name_the_field(f16, kwargs, fragment, error):
     kw = {'method': 'pc', **kwargs}

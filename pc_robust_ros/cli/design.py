@@ -10,7 +10,6 @@ from typing import Any
 import numpy as np
 
 from pc_robust_ros.core import Method, SynthesisError, SynthesisResult, analyze, design
-from pc_robust_ros.core.errors import DesignError, typed_value_errors
 from pc_robust_ros.core.result_parts import Coverage, Verification
 from pc_robust_ros.params import (
     SYNTHESIS_SETTINGS,
@@ -332,13 +331,11 @@ def run_analyze(args: argparse.Namespace) -> int:
     """Certify EMS stability of a given gain with the largest decay rate (Theorem 1)."""
     model, settings, read = _settings(args)
     K = read_gain(args.gain, model.m, model.n)
-    with typed_value_errors(DesignError):  # core.decay: see typed_value_errors
-        r = analyze(model, K, settings['method'], order=settings['order'],
-                    truncation=settings['truncation'], samples=settings['samples'],
-                    seed=settings['seed'], formulation=settings['formulation'],
-                    reduce=settings['reduce'], solver=settings['solver'],
-                    scenario_beta=settings['scenario_beta'],
-                    sample_time=settings['sample_time'])
+    r = analyze(model, K, settings['method'], order=settings['order'],
+                truncation=settings['truncation'], samples=settings['samples'],
+                seed=settings['seed'], formulation=settings['formulation'],
+                reduce=settings['reduce'], solver=settings['solver'],
+                scenario_beta=settings['scenario_beta'], sample_time=settings['sample_time'])
     if args.json:
         print_json(r.to_dict())
     else:

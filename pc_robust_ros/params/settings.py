@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from pc_robust_ros.core.design import check_request
-from pc_robust_ros.core.errors import PcRobustError, typed_value_errors
+from pc_robust_ros.core.errors import PcRobustError
 from pc_robust_ros.core.model import UncertainModel
 from pc_robust_ros.core.names import Formulation, Method, Objective, Truncation
 from pc_robust_ros.core.sampling import check_sampling
@@ -113,8 +113,10 @@ class Setting:
             if self.high is not None and value > self.high:
                 raise ConfigError(f'{name} must be <= {self.high:g}, got {value!r}')
         if self.validate is not None:
-            with typed_value_errors(ConfigError):  # check_solver: see typed_value_errors
+            try:
                 value = self.validate(value)
+            except PcRobustError as exc:  # check_solver's DesignError: a setting's error here
+                raise ConfigError(str(exc)) from None
         return value
 
 
