@@ -58,11 +58,11 @@ from .decay import gain_coordinates
 from .errors import DesignError
 from .model import UncertainModel
 from .names import Certificate, Status
+from .problem import with_sample_time
 from .region import PointSet
 from .result import to_jsonable
 from .sdp import SDP, BlockGroup, sym_basis, sym_from_coords
 from .solvers import check_solver, solve_sdp
-from .synthesis import with_sample_time
 from .verify import CERTIFICATE_SEED, CONFIDENCE, sampled_certificate
 
 __all__ = ['certify', 'Certification', 'BoxCertificate', 'CERTIFY_RTOL', 'EXCLUDED_FLOOR']

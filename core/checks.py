@@ -5,9 +5,8 @@ control checks shapes in ``_check_shape`` at its API edge in the same way). Each
 check returns the value in its working type or raises a typed error whose message
 names the field, so that every entry point that takes the value says the same thing.
 
-``sample_time`` is checked here for every verb but one: ``with_sample_time`` in
-``core/synthesis.py`` (the scale branch's, issue 20) still writes its own check, with
-the same message; it should call ``check_sample_time(value, positive=False)``.
+``sample_time`` is checked here for every verb (``core.problem.with_sample_time``
+included, which turns a design's sample time into the model it works on).
 """
 
 from __future__ import annotations
@@ -19,9 +18,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ArgumentError, DesignError, PcRobustError
+from .names import Method
 
 __all__ = ['check_shape', 'check_integer', 'check_sample_time', 'check_decay_rate',
-           'check_level']
+           'check_level', 'check_order', 'check_samples']
 
 FloatArray = NDArray[np.float64]
 
@@ -94,3 +94,16 @@ def check_level(value: Any, name: str, allow_one: bool = False) -> float:
         rng = '(0, 1]' if allow_one else '(0, 1)'
         raise DesignError(f'{name} must be a probability in {rng}, got {value!r}')
     return float(value)
+
+
+def check_order(method: Method, order: Any) -> None:
+    """Raise DesignError unless a PC design's ``order`` is an integer >= 0."""
+    if method in (Method.PC, Method.PC_LOWER_BOUND) and (
+            not isinstance(order, (int, np.integer)) or order < 0):
+        raise DesignError(f'order must be an integer >= 0, got {order!r}')
+
+
+def check_samples(method: Method, samples: Any) -> None:
+    """Raise DesignError unless a Monte-Carlo design's ``samples`` is an integer >= 1."""
+    if method is Method.MC and (not isinstance(samples, (int, np.integer)) or samples < 1):
+        raise DesignError(f'samples must be an integer >= 1, got {samples!r}')

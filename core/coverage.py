@@ -50,10 +50,10 @@ from .errors import SynthesisError
 from .model import UncertainModel
 from .names import Certificate, Formulation, Method, Objective, Status, choice
 from .pc import gauss_rule
-from .problem import Problem
+from .problem import Problem, with_sample_time
 from .region import PointSet
 from .result import SynthesisResult
-from .synthesis import finish, synthesize, with_sample_time, worst_case_reference
+from .synthesis import finish, synthesize, worst_case_reference
 from .theorems import Solved, optimal_gain, theorem3_program
 from .verify import CERTIFICATE_SAMPLES, CERTIFICATE_SEED, CONFIDENCE, sampled_certificate
 

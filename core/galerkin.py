@@ -28,7 +28,7 @@ from .region import hull_vertices
 from .structure import DependenceTerm
 from .zoh import ZohTerm
 
-__all__ = ['GalerkinModel', 'galerkin']
+__all__ = ['GalerkinModel', 'galerkin', 'galerkin_closed_loop']
 
 FloatArray = NDArray[np.float64]
 
@@ -293,3 +293,8 @@ def _held_projections(terms: list[DependenceTerm], pc: PolynomialChaos,
         if change <= HELD_RTOL * scale:
             break
     return last
+
+
+def galerkin_closed_loop(gal: GalerkinModel, K: FloatArray) -> FloatArray:
+    """Return Ā + B̄ (I ⊗ K), the Galerkin-projected closed loop."""
+    return gal.Abar + gal.Bbar @ np.kron(np.eye(gal.terms), K)

@@ -31,6 +31,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from .blocks import w_basis
+from .decay import analyze
 from .errors import DesignError
 from .galerkin import galerkin
 from .model import UncertainModel
@@ -90,8 +91,6 @@ def lower_bound_design(model: UncertainModel, order: int, truncation: Truncation
         ``lower_bound_trace_p`` (tr P̄), ``riccati_lmi_residual``,
         ``ems_stabilising`` and ``theorem1_rho``.
     """
-    from .decay import analyze
-
     if not model.discrete:
         raise DesignError('method pc_lower_bound is a discrete-time design: give sample_time '
                           '> 0 or a discrete-time model')

@@ -26,16 +26,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import SynthesisError
+from .checks import check_sample_time
+from .errors import DesignError, SynthesisError
 from .galerkin import GalerkinModel, galerkin
 from .model import UncertainModel
 from .names import Formulation, Method, Truncation
 from .pc import basis_size, gauss_rule, generate_expansion
-from .region import PointSet, reduce_points
+from .region import PointSet, certified_region, reduce_points
 from .sdp import LMI_BYTES, SDP
 from .solvers import STRUCTURED_MIN_VARIABLES
 
-__all__ = ['Problem', 'pose', 'sample_parameters', 'blocks_info', 'structured_bytes']
+__all__ = ['Problem', 'pose', 'sample_parameters', 'blocks_info', 'structured_bytes',
+           'with_sample_time', 'region_of']
 
 FloatArray = NDArray[np.float64]
 
@@ -91,7 +93,7 @@ class Problem:
 def sample_parameters(model: UncertainModel, samples: int, seed: int) -> FloatArray:
     """Draw ``samples`` values of Δ with ``default_rng(seed)``, one parameter after the other."""
     if samples < 1:
-        raise ValueError(f'samples must be >= 1, got {samples}')
+        raise DesignError(f'samples must be >= 1, got {samples}')
     rng = np.random.default_rng(seed)
     return np.column_stack([p.density.sample(rng, samples) for p in model.parameters])
 
@@ -126,11 +128,11 @@ def _pose_pc(model: UncertainModel, order: int, truncation: Truncation, samples:
                f'{gal.commutator:.2g}): coupled LMI')
         info['choice'] = f'auto: {why}'
     elif formulation is Formulation.SPLIT and not commuting:
-        raise ValueError(f"formulation 'split' is exact only when the Galerkin matrices "
+        raise DesignError(f"formulation 'split' is exact only when the Galerkin matrices "
                          f'commute; here |[T_i, T_j]| = {gal.commutator:.2g}. Use auto or '
                          'coupled')
     if formulation is Formulation.DENSE and theorem != 3:
-        raise ValueError("formulation 'dense' is the paper's Theorem 3 LMI; use theorem 3")
+        raise DesignError("formulation 'dense' is the paper's Theorem 3 LMI; use theorem 3")
     notes = []
     for p in model.parameters:
         if not p.density.bounded and order > 0:
@@ -150,7 +152,7 @@ def _pose_pc(model: UncertainModel, order: int, truncation: Truncation, samples:
 
 def _split_only(formulation: Formulation) -> None:
     if formulation not in (Formulation.AUTO, Formulation.SPLIT):
-        raise ValueError(f'formulation {formulation.value!r} applies to method pc only')
+        raise DesignError(f'formulation {formulation.value!r} applies to method pc only')
 
 
 def _pose_mc(model: UncertainModel, order: int, truncation: Truncation, samples: int,
@@ -217,7 +219,7 @@ def pose(model: UncertainModel, method: Method, *, order: int = 5,
 
     Raises
     ------
-    ValueError
+    DesignError
         When the formulation does not apply, naming it.
     SynthesisError
         When the design cannot be posed (worst case on unbounded support).
@@ -308,3 +310,35 @@ def blocks_info(sdp: SDP, problem: Problem, model: UncertainModel) -> dict[str, 
                                   'no point blocks to reduce'})
     info.update(problem.info)
     return info
+
+
+def with_sample_time(model: UncertainModel, sample_time: Any) -> UncertainModel:
+    """Return the model a design at ``sample_time`` works on (0: the model as it is).
+
+    Raises
+    ------
+    DesignError
+        For a sample time that is not a number >= 0 (:func:`~pc_robust_ros.core.checks.\
+check_sample_time`).
+    ModelError
+        For a discrete model of another period (naming both).
+    """
+    sample_time = check_sample_time(sample_time, positive=False)
+    return model.held(sample_time) if sample_time > 0 else model
+
+
+def region_of(model: UncertainModel, problem: Problem) -> tuple[dict[str, Any], float | None]:
+    """Return the set of Δ a design's certificate covers, and its probability."""
+    if problem.all_points is None:
+        gal = problem.gal
+        if problem.formulation is Formulation.DENSE and gal is not None and \
+                gal.joint_eigenvalues is not None:
+            pts = PointSet(gal.joint_eigenvalues, gal.block_nodes(), 'gauss_nodes')
+            return certified_region(model, pts)
+        why = ('the Galerkin matrices do not commute, so the LMI holds for the projected '
+               'system, at no set of Δ that a hull argument can name'
+               if problem.formulation is Formulation.COUPLED else
+               'the dense LMI certifies the Galerkin-projected system')
+        return certified_region(model, None, reason=why)
+    return certified_region(model, problem.all_points, box=problem.method is Method.WORST_CASE,
+                            grid=bool(problem.info.get('grid')))

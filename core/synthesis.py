@@ -43,13 +43,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .budget import Budget, BudgetError
-from .errors import DesignError, PcRobustError, SynthesisError
-from .galerkin import GalerkinModel
+from .checks import check_decay_rate, check_order, check_samples
+from .errors import DesignError, SynthesisError
+from .galerkin import galerkin_closed_loop
 from .lower_bound import lower_bound_design
 from .model import UncertainModel
 from .names import Formulation, Lmi, Method, Objective, Status, Truncation, choice
-from .problem import Problem, blocks_info, pose
-from .region import PointSet, certified_region
+from .problem import Problem, blocks_info, pose, region_of, with_sample_time
 from .result import SynthesisResult
 from .scaling import Scaling, check_stabilizable
 from .scenario import scenario_bounds, scenario_epsilon, support_constraints
@@ -64,8 +64,7 @@ from .verify import (
 )
 
 __all__ = ['synthesize', 'check_design', 'finish', 'worst_case_reference', 'CERTIFICATE_TOL',
-           'SINGULAR_Y', 'certified_alpha', 'with_sample_time', 'galerkin_closed_loop',
-           'check_order', 'check_samples', 'region_of']
+           'SINGULAR_Y', 'certified_alpha']
 
 FloatArray = NDArray[np.float64]
 
@@ -78,45 +77,12 @@ SINGULAR_Y = 1e-9
 _WORST_CASE_CACHE = 64
 
 
-def with_sample_time(model: UncertainModel, sample_time: Any) -> UncertainModel:
-    """Return the model a design at ``sample_time`` works on (0: the model as it is).
-
-    Raises
-    ------
-    ValueError
-        For a sample time that is not a number >= 0, or a discrete model of another
-        period (naming both).
-    """
-    if isinstance(sample_time, bool) or not isinstance(sample_time, (int, float, np.floating)) \
-            or not math.isfinite(sample_time) or sample_time < 0:
-        raise ValueError(f'sample_time must be a number of seconds >= 0, got {sample_time!r}')
-    return model.held(float(sample_time)) if sample_time > 0 else model
-
-
-def check_order(method: Method, order: Any) -> None:
-    """Raise ValueError unless a PC design's ``order`` is an integer >= 0."""
-    if method in (Method.PC, Method.PC_LOWER_BOUND) and (
-            not isinstance(order, (int, np.integer)) or order < 0):
-        raise ValueError(f'order must be an integer >= 0, got {order!r}')
-
-
-def check_samples(method: Method, samples: Any) -> None:
-    """Raise ValueError unless a Monte-Carlo design's ``samples`` is an integer >= 1."""
-    if method is Method.MC and (not isinstance(samples, (int, np.integer)) or samples < 1):
-        raise ValueError(f'samples must be an integer >= 1, got {samples!r}')
-
-
 def certified_alpha(P: FloatArray, Acl: FloatArray, sample_time: float = 0.0) -> float:
     """Return the largest alpha with Acl^T P + P Acl + alpha P ⪯ 0 for every Acl in the batch.
 
     In discrete time (``sample_time`` T > 0): Acl^T P Acl ⪯ exp(-alpha T) P.
     """
     return float(decay_rates(P, Acl, sample_time).min())
-
-
-def galerkin_closed_loop(gal: GalerkinModel, K: FloatArray) -> FloatArray:
-    """Return Ā + B̄ (I ⊗ K), the Galerkin-projected closed loop."""
-    return gal.Abar + gal.Bbar @ np.kron(np.eye(gal.terms), K)
 
 
 def _certificate_on_set(vset: VerificationSet, sc: Scaling, Yz: FloatArray, Wz: FloatArray,
@@ -147,23 +113,6 @@ def _certificate_on_set(vset: VerificationSet, sc: Scaling, Yz: FloatArray, Wz: 
         lams.append(np.linalg.eigvalsh(F).max(axis=1))
     lam = np.concatenate(lams)
     return float(lam.max()), float(np.mean(lam <= CERTIFICATE_TOL))
-
-
-def region_of(model: UncertainModel, problem: Problem) -> tuple[dict[str, Any], float | None]:
-    """Return the set of Δ a design's certificate covers, and its probability."""
-    if problem.all_points is None:
-        gal = problem.gal
-        if problem.formulation is Formulation.DENSE and gal is not None and \
-                gal.joint_eigenvalues is not None:
-            pts = PointSet(gal.joint_eigenvalues, gal.block_nodes(), 'gauss_nodes')
-            return certified_region(model, pts)
-        why = ('the Galerkin matrices do not commute, so the LMI holds for the projected '
-               'system, at no set of Δ that a hull argument can name'
-               if problem.formulation is Formulation.COUPLED else
-               'the dense LMI certifies the Galerkin-projected system')
-        return certified_region(model, None, reason=why)
-    return certified_region(model, problem.all_points, box=problem.method is Method.WORST_CASE,
-                            grid=bool(problem.info.get('grid')))
 
 
 def _region(model: UncertainModel, problem: Problem, P: FloatArray, K: FloatArray,
@@ -258,25 +207,19 @@ def check_design(model: UncertainModel, method: str = 'pc', *, order: int = 5,
         ``dense`` or ``pc_lower_bound`` in the wrong time domain, a sample time that a
         discrete model does not have.
     """
-    try:
-        method_ = choice(Method, method, 'method')
-        if theorem not in (2, 3):
-            raise DesignError(f'theorem must be 2 or 3, got {theorem!r}')
-        choice(Objective, objective, 'objective')
-        if not math.isfinite(decay_rate) or decay_rate < 0:
-            raise DesignError(f'decay_rate must be >= 0, got {decay_rate!r}')
-        if theorem == 2 and decay_rate <= 0 and not maximize_decay:
-            raise DesignError('theorem 2 needs decay_rate > 0, or maximize_decay')
-        check_order(method_, order)
-        check_samples(method_, samples)
-        check_solver(solver)
-        formulation_ = choice(Formulation, formulation, 'formulation')
-        choice(Truncation, truncation, 'truncation')
-        held = with_sample_time(model, sample_time)
-    except PcRobustError:
-        raise  # a DesignError, or a ModelError (a discrete model of another period)
-    except ValueError as exc:
-        raise DesignError(str(exc)) from None
+    method_ = choice(Method, method, 'method')
+    if theorem not in (2, 3):
+        raise DesignError(f'theorem must be 2 or 3, got {theorem!r}')
+    choice(Objective, objective, 'objective')
+    check_decay_rate(decay_rate)
+    if theorem == 2 and decay_rate <= 0 and not maximize_decay:
+        raise DesignError('theorem 2 needs decay_rate > 0, or maximize_decay')
+    check_order(method_, order)
+    check_samples(method_, samples)
+    check_solver(solver)
+    formulation_ = choice(Formulation, formulation, 'formulation')
+    choice(Truncation, truncation, 'truncation')
+    held = with_sample_time(model, sample_time)  # a ModelError for another period
     if held.discrete and formulation_ is Formulation.DENSE:
         raise DesignError("formulation 'dense' is the continuous-time LMI as written; a "
                           'discrete-time design uses auto, split or coupled')
@@ -364,7 +307,7 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
 
     Raises
     ------
-    ValueError
+    DesignError
         On invalid arguments (naming the field).
     SynthesisError
         When the problem cannot be posed (unstabilizable model, unbounded support
@@ -384,7 +327,7 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
                  sample_time=sample_time)
     method_ = choice(Method, method, 'method')
     if method_ is Method.COVERAGE:
-        raise ValueError('method coverage is asked for by its level: coverage_lqr(model, '
+        raise DesignError('method coverage is asked for by its level: coverage_lqr(model, '
                          'coverage) or design(model, coverage=...)')
     objective_ = choice(Objective, objective, 'objective')
     formulation_ = choice(Formulation, formulation, 'formulation')

@@ -183,12 +183,6 @@ def test_the_checker_sees_package_imports_and_importlib_loads(tmp_path):
                            'pc_robust_ros.sweep.specs']
 
 
-#: TEMPORARY: the one import cycle left in core, in the scale branch's modules (issue 20):
-#: decay -> synthesis -> lower_bound -> decay (lower_bound imports decay lazily). The lead
-#: moves the shared pieces after that branch lands (issue 23); no other cycle may appear.
-KNOWN_CYCLES = [{'decay', 'synthesis', 'lower_bound'}]
-
-
 def core_graph() -> dict[str, set[str]]:
     """Return core's import graph: module -> the core modules it imports (lazily too)."""
     graph: dict[str, set[str]] = {}
@@ -243,18 +237,16 @@ def test_the_cycle_finder():
 
 def test_core_is_a_dag():
     found = cycles(core_graph())
-    unknown = [sorted(c) for c in found if c not in KNOWN_CYCLES]
-    assert not unknown, f'import cycles in core: {unknown} (move the shared piece)'
+    assert not found, f'import cycles in core: {[sorted(c) for c in found]} (move the shared piece)'
     assert len(core_graph()) > 30  # every module, not a sample
 
 
-def test_core_imports_core_lazily_only_in_the_known_cycle():
+def test_core_imports_no_core_module_lazily():
     lazy = []
     for module, path in MODULES:
         if module.startswith('pc_robust_ros.core.'):
             name = module.rsplit('.', 1)[1]
             lazy += [(name, line, target) for line, target, is_lazy in
                      imports(module, path, typing=False)
-                     if is_lazy and target.startswith('pc_robust_ros.core.')
-                     and not any({name, target.split('.')[2]} <= c for c in KNOWN_CYCLES)]
+                     if is_lazy and target.startswith('pc_robust_ros.core.')]
     assert not lazy, f'lazy imports inside core (a cycle hidden, or a piece misplaced): {lazy}'

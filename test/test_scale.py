@@ -275,7 +275,7 @@ def test_theorem1_on_the_factors_agrees_with_the_dense_lmi_through_cvxpy():
     (46 variables), against the same bisection posed densely in cvxpy (CVXOPT); the
     certificate P proves its rate on the Galerkin closed loop."""
     from pc_robust_ros.core import ems_decay_rate
-    from pc_robust_ros.core.synthesis import galerkin_closed_loop
+    from pc_robust_ros.core.galerkin import galerkin_closed_loop
     from pc_robust_ros.core.verify import decay_rates
     model = robot_model(9, 2, seed=4)
     K = synthesize(model, 'pc', order=1, **FAST).K
