@@ -349,16 +349,37 @@ def synthesize(model: UncertainModel, method: str = 'pc', *, order: int = 5,
         solved = optimal_gain(model, problem, objective_, alpha, solver)
     resolve = None
     if method_ is Method.MC and scenario_support and not maximize_decay:
-        def resolve(p: Problem) -> Solved:
+        def resolve(p: Problem, time_limit: float) -> Solved:
             if theorem == 2:
                 return decay_gain(model, p, alpha, solver)
-            return optimal_gain(model, p, solved.objective, alpha, solver)
+            return optimal_gain(model, p, solved.objective, alpha, solver, time_limit)
     why = ('scenario_support is false' if not scenario_support else
            'maximize_decay solves a sequence of programs, not one scenario program')
     return finish(model, problem, solved, order=order, samples=samples, seed=seed,
                   theorem=theorem, scenario_beta=scenario_beta, verify=verify,
                   worst_case_reference=worst_case_reference, resolve=resolve,
                   no_support=why, started=started)
+
+
+def _within(budget: Budget, resolve: Callable[[Problem, float], Solved]
+            ) -> Callable[[Problem], Solved]:
+    """Return ``resolve`` for the support count, each re-solve within the checks' budget.
+
+    A re-solve that the budget stops is no evidence either way (the count would take it
+    for a support constraint), so the count stops with :class:`BudgetError` instead.
+    """
+    done = 0
+
+    def again(p: Problem) -> Solved:
+        nonlocal done
+        part = f'the scenario support count ({done} re-solves done)'
+        budget.check(part)
+        out = resolve(p, budget.left())
+        if not out.attempt.ok and budget.left() <= 0:
+            budget.check(part)
+        done += 1
+        return out
+    return again
 
 
 #: A certified region and its mass, from the certificate P, the gain K and the rate alpha.
@@ -368,7 +389,7 @@ RegionOf = Callable[[FloatArray, FloatArray, float], tuple[dict[str, Any], float
 def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: int,
            samples: int, seed: int, theorem: int, scenario_beta: float, verify: bool,
            worst_case_reference: bool, region: RegionOf | None = None,
-           resolve: Callable[[Problem], Solved] | None = None, no_support: str = '',
+           resolve: Callable[[Problem, float], Solved] | None = None, no_support: str = '',
            certify_region: bool = True, started: float | None = None) -> SynthesisResult:
     """Check the certificate of a solve, verify the gain, and describe it all.
 
@@ -466,7 +487,13 @@ def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: in
     if method is Method.MC:
         verification['scenario_beta'] = scenario_beta
         verification['scenario_decision_variables'] = zeta
-        support = support_constraints(problem, solved, resolve) if resolve else None
+        support = None
+        if resolve is not None:
+            try:
+                support = support_constraints(problem, solved, _within(budget, resolve))
+            except BudgetError as exc:
+                skipped['scenario_support'] = str(exc)
+                no_support = f'stopped: {exc}'
         scenario = scenario_bounds(zeta, samples, scenario_beta, support, no_support)
     if notes:
         verification['warnings'] = notes

@@ -256,6 +256,24 @@ def test_checks_beyond_the_time_budget_are_named(monkeypatch, f16):
                      'of the checks']
 
 
+def test_the_scenario_support_count_shares_the_budget(monkeypatch, f16):
+    """An MC design's support count re-solves the design once per active vertex; with no
+    time left it stops before the first and the report says so, a-priori bound kept."""
+    class Spent(budget_mod.Budget):
+        def __post_init__(self):
+            self.limit_s = 0.0
+    monkeypatch.setattr(synthesis_mod, 'Budget', Spent)
+    r = synthesize(f16, 'mc', samples=50, verify=False, worst_case_reference=False)
+    assert r.ok and r.K is not None
+    why = r.verification['skipped']['scenario_support']
+    assert re.fullmatch(r'the scenario support count \(0 re-solves done\) stopped: the checks '
+                        r'after a design may take as long as the design \(\S+ s, at least 5 '
+                        r's\), and 0 s were spent', why)
+    assert r.scenario['support_constraints'] is None
+    assert r.scenario['a_posteriori'] == f'not computed: stopped: {why}'
+    assert r.scenario['a_priori_epsilon'] > 0
+
+
 def test_the_expected_cost_alone_is_left_out_when_time_runs_out(f16):
     """verify_gain keeps the stability check and names the expected cost it stopped."""
     class AfterStability(budget_mod.Budget):
