@@ -5,13 +5,17 @@ parameters, total degree <= 3; affine, non-affine and zero-order-hold members at
 T = 0.1 s). For each member, side by side, each in its own process so that its peak
 RSS is its own:
 
-- ``pc``: ``synthesize(model, 'pc', order=...)``; ``design_s`` without the checks
-  (``verify=False, worst_case_reference=False``: pose, solve, certificate and the
-  certified region; the median of 3 when it takes under 2 s), ``pose_and_solve_s`` the
-  same without the certified region (the like-for-like of the plain baseline),
-  ``whole_s`` the whole call (verification, expected cost, worst-case reference too),
-  ``checks_skipped`` what the checks' time budget stopped (``core/budget.py``);
-- ``mc``: the same with ``method='mc', samples=200, seed=0``;
+- ``pc``: ``design_s`` is the design without the checks (``verify=False,
+  worst_case_reference=False, scenario_support=False``: pose, solve, certificate and
+  the certified region; the median of 3 when it takes under 2 s), ``pose_and_solve_s``
+  the same without the certified region (the like-for-like of the plain baseline),
+  ``solve_s`` the solver's own time; ``whole_s`` the call as a user makes it,
+  ``pc_lqr(model, order=...)`` with every default (verification, expected cost,
+  worst-case reference), ``checks_skipped`` what the checks' time budget stopped
+  (``core/budget.py``);
+- ``mc``: the same with ``method='mc', samples=200, seed=0``; its whole call is
+  ``mc_lqr(model)``, which also counts the scenario support constraints (one re-solve
+  per active hull vertex, within the same budget; ``support``);
 - ``plain``: ``plain_lmi.py``, the paper's dense LMI of size N(2n + m), one numpy
   column per scalar of Y and W, to ``cvxopt.solvers.sdp``: ``total_s`` = building Ā
   and the columns + the solve. Not run where its dense data would exceed the 2 GiB
@@ -26,6 +30,7 @@ discrete order 10). The last line is the summary: each target and whether it hol
 
 import json
 import math
+import os
 import resource
 import statistics
 import subprocess
@@ -49,8 +54,15 @@ FAMILY = [
     (10, 2, 2, 'nonaffine'), (20, 2, 2, 'nonaffine'),
     (5, 2, 2, 'discrete'), (10, 2, 2, 'discrete'), (20, 2, 2, 'discrete'),
 ]
-#: Seconds after which the plain baseline is stopped (the issue: 10 minutes).
-PLAIN_TIMEOUT_S = 600
+#: Seconds after which the plain baseline is stopped (the issue: 10 minutes); the
+#: environment's BENCH_PLAIN_TIMEOUT_S lowers it, and the JSON says so.
+PLAIN_TIMEOUT_S = float(os.environ.get('BENCH_PLAIN_TIMEOUT_S', 600))
+#: One BLAS thread for every contender: on this loaded 2-core machine two threads made
+#: small products up to 10x slower (docs/numerics.md §11); the caller's setting wins.
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+SETUP = {'plain_timeout_s': PLAIN_TIMEOUT_S,
+         'openblas_threads': os.environ['OPENBLAS_NUM_THREADS'],
+         'cpus': os.cpu_count(), 'load_at_start': os.getloadavg()[0]}
 #: Memory the plain baseline's dense data may take.
 PLAIN_BYTES = 2 * 2**30
 #: The targets.
@@ -75,7 +87,7 @@ def terms(p, order):
 
 def design(method, n, p, order, kind):
     """One member's design and whole call, in this process."""
-    from pc_robust_ros.core import synthesize
+    from pc_robust_ros.core import mc_lqr, pc_lqr, synthesize
     warm = scale_family.model(3, 1)
     synthesize(warm, 'pc', order=1, verify=False, worst_case_reference=False)
     mdl = scale_family.model(n, p, kind)
@@ -83,14 +95,16 @@ def design(method, n, p, order, kind):
     times, cores, r = [], [], None
     for _ in range(3):
         t0 = time.perf_counter()
-        r = synthesize(mdl, method, verify=False, worst_case_reference=False, **args)
+        r = synthesize(mdl, method, verify=False, worst_case_reference=False,
+                       scenario_support=False, **args)
         times.append(time.perf_counter() - t0)
         cores.append(times[-1] - r.verification.get('certified_region_s', 0.0))
         if times[0] >= 2.0:
             break
     t0 = time.perf_counter()
-    full = synthesize(mdl, method, **args)
+    full = pc_lqr(mdl, order=order) if method == 'pc' else mc_lqr(mdl, samples=200, seed=0)
     whole = time.perf_counter() - t0
+    sc = full.scenario or {}
     log = r.verification.get('solver_log', [])
     return {'status': str(r.status), 'solver': r.solver, 'solver_detail': log[-1] if log else '',
             'trace_y': r.trace_y, 'design_s': statistics.median(times),
@@ -100,6 +114,8 @@ def design(method, n, p, order, kind):
             'whole_checks_s': full.verification.get('checks_time_s'),
             'checks_skipped': full.verification.get('skipped', {}),
             'worst_case_reference': full.verification.get('worst_case_reference'),
+            'support': ({k: sc.get(k) for k in ('support_constraints', 'support_candidates',
+                                                'a_posteriori')} if sc else None),
             'blocks': [r.blocks.get('count'), max(r.blocks.get('sizes') or [0])],
             'variables': r.n_variables, 'peak_rss_mb': rss_mb()}
 
@@ -189,6 +205,7 @@ def cli_seconds(*extra):
 
 
 def main():
+    emit(bench='scale_setup', family=FAMILY, **SETUP)
     rows = []
     for n, p, order, kind in FAMILY:
         case = dict(n=n, p=p, order=order, kind=kind, terms=terms(p, order))
@@ -204,6 +221,9 @@ def main():
             row['trace_y_rel_vs_plain'] = abs(pc['trace_y'] - base['trace_y']) / base['trace_y']
         if pc.get('design_s') and mc.get('design_s'):
             row['pc_over_mc'] = pc['design_s'] / mc['design_s']
+            row['pc_over_mc_solve'] = pc['solve_s'] / mc['solve_s']
+        if pc.get('whole_s') and mc.get('whole_s'):
+            row['pc_over_mc_whole'] = pc['whole_s'] / mc['whole_s']
         emit(**row)
         rows.append(row)
 
@@ -239,11 +259,19 @@ def main():
             'plain_not_run': [f'{r["n"]}/{r["p"]}/{r["order"]} {r["kind"]}: '
                               f'{r["plain"].get("skipped") or r["plain"].get("error")}'
                               for r in vs_plain if r not in measured]},
-        'pc_faster_than_mc_p>=2': holds([r for r in rows if r['p'] >= 2 and 'pc_over_mc' in r],
-                                        lambda r: r['pc_over_mc'] < 1.0),
-        'pc_within_20pc_of_mc_p=1_affine': holds(
+        'pc_faster_than_mc_p>=2_design': holds(
+            [r for r in rows if r['p'] >= 2 and 'pc_over_mc' in r],
+            lambda r: r['pc_over_mc'] < 1.0),
+        'pc_faster_than_mc_p>=2_whole_call': holds(
+            [r for r in rows if r['p'] >= 2 and 'pc_over_mc_whole' in r],
+            lambda r: r['pc_over_mc_whole'] < 1.0),
+        'pc_within_20pc_of_mc_p=1_affine_design': holds(
             [r for r in rows if r['p'] == 1 and r['kind'] == 'affine' and 'pc_over_mc' in r],
             lambda r: r['pc_over_mc'] <= ONE_PARAMETER_SLACK),
+        'pc_within_20pc_of_mc_p=1_affine_whole_call': holds(
+            [r for r in rows if r['p'] == 1 and r['kind'] == 'affine'
+             and 'pc_over_mc_whole' in r],
+            lambda r: r['pc_over_mc_whole'] <= ONE_PARAMETER_SLACK),
         'n30_p2_order2_whole_within_60s': holds(
             [r for r in rows if (r['n'], r['p'], r['order'], r['kind']) == (30, 2, 2, 'affine')],
             lambda r: r['pc'].get('whole_s', math.inf) <= N30_SECONDS),
@@ -257,7 +285,7 @@ def main():
             'holds': f16.get('discrete10_design_s', math.inf) <= 0.5},
     }
     emit(bench='scale_summary', targets=targets,
-         all_hold=all(t['holds'] for t in targets.values()))
+         all_hold=all(t['holds'] for t in targets.values()), **SETUP)
 
 
 if __name__ == '__main__':
