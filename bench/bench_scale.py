@@ -98,25 +98,25 @@ def design(method, n, p, order, kind):
         r = synthesize(mdl, method, verify=False, worst_case_reference=False,
                        scenario_support=False, **args)
         times.append(time.perf_counter() - t0)
-        cores.append(times[-1] - r.verification.get('certified_region_s', 0.0))
+        cores.append(times[-1] - (r.verification.certified_region_s or 0.0))
         if times[0] >= 2.0:
             break
     t0 = time.perf_counter()
     full = pc_lqr(mdl, order=order) if method == 'pc' else mc_lqr(mdl, samples=200, seed=0)
     whole = time.perf_counter() - t0
-    sc = full.scenario or {}
-    log = r.verification.get('solver_log', [])
+    sc = full.scenario
+    log = r.verification.solver_log or ()
     return {'status': str(r.status), 'solver': r.solver, 'solver_detail': log[-1] if log else '',
             'trace_y': r.trace_y, 'design_s': statistics.median(times),
             'pose_and_solve_s': statistics.median(cores),
             'solve_s': r.solve_time_s, 'whole_s': whole, 'whole_status': str(full.status),
-            'whole_design_s': full.verification.get('design_time_s'),
-            'whole_checks_s': full.verification.get('checks_time_s'),
-            'checks_skipped': full.verification.get('skipped', {}),
-            'worst_case_reference': full.verification.get('worst_case_reference'),
-            'support': ({k: sc.get(k) for k in ('support_constraints', 'support_candidates',
-                                                'a_posteriori')} if sc else None),
-            'blocks': [r.blocks.get('count'), max(r.blocks.get('sizes') or [0])],
+            'whole_design_s': full.verification.design_time_s,
+            'whole_checks_s': full.verification.checks_time_s,
+            'checks_skipped': full.verification.skipped or {},
+            'worst_case_reference': full.verification.worst_case_reference,
+            'support': ({k: getattr(sc, k) for k in ('support_constraints', 'support_candidates',
+                                                     'a_posteriori')} if sc else None),
+            'blocks': [r.blocks.count, max(r.blocks.sizes or [0])],
             'variables': r.n_variables, 'peak_rss_mb': rss_mb()}
 
 
@@ -191,8 +191,8 @@ def f16_figures():
         pc_dlqr(f16, 0.1, order=10, verify=False, worst_case_reference=False)
         d10.append(time.perf_counter() - t0)
     return {'t04_design_s': statistics.median(designs), 't04_whole_s': statistics.median(wholes),
-            't04_worst_case_reference': full.verification.get('worst_case_reference'),
-            't04_skipped': full.verification.get('skipped', {}),
+            't04_worst_case_reference': full.verification.worst_case_reference,
+            't04_skipped': full.verification.skipped or {},
             'pc20_whole_s': statistics.median(pc20), 'discrete10_design_s': statistics.median(d10)}
 
 

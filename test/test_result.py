@@ -174,8 +174,6 @@ def test_a_report_keeps_the_keys_it_does_not_name():
     assert rep.extra == {'tool': {'name': 'other'}} and rep.to_dict() == d
 
 
-@pytest.mark.xfail(strict=True, reason='core/decay.py: a local function named seed shadows '
-                                       'the seed argument of an MC analysis')
 def test_an_mc_analysis_reports_its_seed(f16, results):
     a = analyze(f16, results['pc'].K, 'mc', samples=20, seed=3)
     assert a.seed == 3

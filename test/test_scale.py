@@ -123,7 +123,7 @@ def test_coupled_design_of_8_states_is_certified_by_the_dense_lmi():
     model = robot_model(8, 2, seed=11)
     r = synthesize(model, 'pc', order=2, **FAST)
     assert r.ok and r.formulation == 'coupled' and r.n_variables >= STRUCTURED_MIN_VARIABLES
-    assert r.solver == 'cvxopt' and STRUCTURED_DETAIL in r.verification['solver_log'][-1]
+    assert r.solver == 'cvxopt' and STRUCTURED_DETAIL in r.verification.solver_log[-1]
 
     def A(x):
         return A0 + sum(xi * Ai for xi, Ai in zip(x, As, strict=True))
@@ -162,7 +162,7 @@ def test_monte_carlo_design_of_8_states_is_certified_at_its_plants():
     independent cvxpy + Clarabel solve of the paper's Schur form at the same plants."""
     A0, As, B = robot(8, 2, seed=5)
     r = synthesize(robot_model(8, 2, seed=5), 'mc', samples=200, seed=1, **FAST)
-    assert r.ok and r.solver == 'cvxopt' and r.blocks['count'] >= 8
+    assert r.ok and r.solver == 'cvxopt' and r.blocks.count >= 8
     a = np.stack([A0 + sum(gk * Ak for gk, Ak in zip(g, As, strict=True)) for g in r.points])
     b = np.broadcast_to(B, (a.shape[0], *B.shape))
     Q, R = np.eye(8), np.eye(2)
@@ -192,7 +192,7 @@ def test_held_design_of_6_states_is_certified_by_the_dense_discrete_lmi():
     model = robot_model(6, 1, seed=2)
     r = synthesize(model, 'pc', order=2, sample_time=0.1, **FAST)
     assert r.ok and r.formulation == 'coupled' and r.solver == 'cvxopt'
-    assert STRUCTURED_DETAIL in r.verification['solver_log'][-1]
+    assert STRUCTURED_DETAIL in r.verification.solver_log[-1]
     Abar, Bbar = zoh_galerkin(A0, As[0], B, 0.1, 2, 24)
     Q, R = np.eye(6), np.eye(2)
     P0 = sla.solve_discrete_are(Abar[:6, :6], Bbar[:6, :2], Q, R)
@@ -238,14 +238,14 @@ def test_checks_beyond_the_time_budget_are_named(monkeypatch, f16):
     monkeypatch.setattr(synthesis_mod, 'Budget', Spent)
     r = synthesize(f16, 'pc', order=3)
     assert r.ok and r.K is not None
-    skipped = r.verification['skipped']
+    skipped = r.verification.skipped
     assert set(skipped) == {'verification', 'worst_case_reference'}
     assert re.fullmatch(r'the verification stopped after 0 of 2001: the checks after a design '
                         r'may take as long as the design \(\S+ s, at least 5 s\), and 0 s '
                         r'were spent', skipped['verification'])
     assert skipped['worst_case_reference'] == 'no time was left of the time budget of the checks'
-    assert r.verification['worst_case_reference'] == f'skipped: {skipped["worst_case_reference"]}'
-    assert 'max_real_eig' not in r.verification and r.worst_case_gap is None
+    assert r.verification.worst_case_reference == f'skipped: {skipped["worst_case_reference"]}'
+    assert r.verification.max_real_eig is None and r.worst_case_gap is None
     from pc_robust_ros.cli.design import print_result
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
@@ -265,13 +265,13 @@ def test_the_scenario_support_count_shares_the_budget(monkeypatch, f16):
     monkeypatch.setattr(synthesis_mod, 'Budget', Spent)
     r = synthesize(f16, 'mc', samples=50, verify=False, worst_case_reference=False)
     assert r.ok and r.K is not None
-    why = r.verification['skipped']['scenario_support']
+    why = r.verification.skipped['scenario_support']
     assert re.fullmatch(r'the scenario support count \(0 re-solves done\) stopped: the checks '
                         r'after a design may take as long as the design \(\S+ s, at least 5 '
                         r's\), and 0 s were spent', why)
-    assert r.scenario['support_constraints'] is None
-    assert r.scenario['a_posteriori'] == f'not computed: stopped: {why}'
-    assert r.scenario['a_priori_epsilon'] > 0
+    assert r.scenario.support_constraints is None
+    assert r.scenario.a_posteriori == f'not computed: stopped: {why}'
+    assert r.scenario.a_priori_epsilon > 0
 
 
 def test_the_expected_cost_alone_is_left_out_when_time_runs_out(f16):
