@@ -7,7 +7,7 @@ RSS is its own:
 
 - ``pc``: ``design_s`` is the design without the checks (``verify=False,
   worst_case_reference=False, scenario_support=False``: pose, solve, certificate and
-  the certified region; the median of 3 when it takes under 2 s), ``pose_and_solve_s``
+  the certified region; the median of 3 when it takes under 5 s), ``pose_and_solve_s``
   the same without the certified region (the like-for-like of the plain baseline),
   ``solve_s`` the solver's own time; ``whole_s`` the call as a user makes it,
   ``pc_lqr(model, order=...)`` with every default (verification, expected cost,
@@ -99,7 +99,7 @@ def design(method, n, p, order, kind):
                        scenario_support=False, **args)
         times.append(time.perf_counter() - t0)
         cores.append(times[-1] - (r.verification.certified_region_s or 0.0))
-        if times[0] >= 2.0:
+        if times[0] >= 5.0:
             break
     t0 = time.perf_counter()
     full = pc_lqr(mdl, order=order) if method == 'pc' else mc_lqr(mdl, samples=200, seed=0)
