@@ -35,7 +35,7 @@ from .blocks import (
     psd_block,
 )
 from .chain import Attempt, Program, solve_chain
-from .errors import DesignError, SynthesisError
+from .errors import SynthesisError
 from .factored import FactoredGroup
 from .model import UncertainModel
 from .names import Formulation, Lmi, Objective, Status
@@ -103,9 +103,8 @@ def theorem3_program(model: UncertainModel, problem: Problem, sc: Scaling,
     n, m = model.n, model.m
     nY = n * (n + 1) // 2
     dense = problem.formulation is Formulation.DENSE
-    if dense and model.discrete:
-        raise DesignError("formulation 'dense' is the continuous-time LMI as written; a "
-                         'discrete-time design uses auto, split or coupled')
+    # A discrete model never comes here dense: check_design refuses it (its one owner).
+    assert not (dense and model.discrete), 'dense is the continuous-time LMI'
     sizes = {'y': nY, 'w': m * n}
     if not dense:
         sizes['z'] = nY
