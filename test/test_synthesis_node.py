@@ -7,6 +7,7 @@ import sys
 import threading
 import time
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -173,11 +174,15 @@ def test_cross_process(ros, f16_yaml, f16, tmp_path):
 
 @pytest.mark.parametrize('executable', ['synthesis_node', 'f16_sim_node'])
 def test_a_ctrl_c_while_the_node_still_imports_ends_it_quietly(executable, tmp_path):
-    # 0.3 s after start the node is still importing numpy, scipy and rclpy.
+    # The Ctrl-C comes once numpy's C extension is mapped: the node still imports scipy
+    # and rclpy then. (A fixed 0.3 s after start came, under load, before the interpreter
+    # had imported its site module: Python's own fatal error, before any code of ours.)
     out = tmp_path / 'out.log'
     with out.open('w') as f:
         proc = subprocess.Popen([str(BIN / executable)], stdout=f, stderr=subprocess.STDOUT)
-        time.sleep(0.3)
+        maps = Path(f'/proc/{proc.pid}/maps')
+        assert wait_until(lambda: proc.poll() is None and '_multiarray_umath' in
+                          maps.read_text(), 30), out.read_text()
         proc.send_signal(signal.SIGINT)
         hung = stop(proc, out)
     assert hung is None, hung
