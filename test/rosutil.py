@@ -94,7 +94,7 @@ def trigger(node, service, timeout=60.0, executor=None):
                 resend=True, final=lambda r: not r.message.startswith('busy:'))
 
 
-def set_parameters(node, target, values: dict, atomic=False, timeout=10.0):
+def set_parameters(node, target, values: dict, atomic=False, timeout=30.0):
     """Set parameters of ``target`` through its parameter service; return the results."""
     kind, suffix = ((SetParametersAtomically, 'set_parameters_atomically') if atomic
                     else (SetParameters, 'set_parameters'))
@@ -105,7 +105,7 @@ def set_parameters(node, target, values: dict, atomic=False, timeout=10.0):
     return [res.result] if atomic else list(res.results)
 
 
-def get_parameters(node, target, names, timeout=10.0):
+def get_parameters(node, target, names, timeout=30.0):
     """Return the values of parameters of ``target``."""
     cli = node.create_client(GetParameters, f'{target}/get_parameters')
     req = GetParameters.Request(names=list(names))

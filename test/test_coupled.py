@@ -201,9 +201,12 @@ def test_model_json_with_an_unbounded_parameter(tmp_path):
     assert out['parameters'][0]['support'] == [None, None]
 
 
-def test_what_does_not_fit_the_budget_is_said_and_the_design_returns():
+def test_what_does_not_fit_the_budget_is_said_and_the_design_returns(monkeypatch):
     """An 8-parameter MC design: its 8-D hull is beyond the budget, the gain is not."""
     from models import flat_model
+    # The checks' time budget (at least REST_MIN_S) ran out under a load of 8 and skipped
+    # the reference; this test is about the hull's memory budget, not that one.
+    monkeypatch.setattr('pc_robust_ros.core.budget.REST_MIN_S', 600.0)
     A = [['0', '1', '0', '0'],
          ['-(1 + 0.3*d1)', '-0.2 - 0.05*d2', '0.1*(1 + 0.3*d4)', '0.05*d5'],
          ['0', '0', '0', '1'],
