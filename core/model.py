@@ -23,7 +23,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
@@ -80,7 +80,9 @@ class UncertainModel:
     states, inputs
         Names of the states and inputs.
     source
-        The flat model parameters the model was read from (for hashing and reports).
+        The record the model was built from, as its builder keeps it (the params
+        layer: its flat ``model.*`` parameters). The hash is taken over it; core never
+        reads its keys.
     sample_time
         0: continuous time. T > 0: discrete time with period T seconds.
     hold
@@ -347,36 +349,37 @@ class UncertainModel:
         return mean, A[0], B[0]
 
     # -- identity -------------------------------------------------------------
-    def to_parameters(self) -> dict[str, Any]:
-        """Return the flat ``model.*`` parameters that describe this model."""
-        out = dict(self.source) if self.source else self._own_parameters()
-        if self.hold:
-            # Not a model key: a held model is the continuous model plus the hold.
-            out['zero_order_hold.sample_time'] = self.sample_time
-        elif self.discrete:
-            out['model.sample_time'] = self.sample_time
-        return out
+    def identity(self) -> dict[str, Any]:
+        """Return what defines the model, for its hash.
 
-    def _own_parameters(self) -> dict[str, Any]:
+        The record it was built from (``source``) when its builder gave one, else its
+        own description; a held model is its continuous model and the period of the hold.
+        """
+        if self.hold:
+            return {'held': self.continuous_model().identity(), 'sample_time': self.sample_time}
+        if self.source:
+            return dict(self.source)
         return {
-            'model.states': list(self.states),
-            'model.inputs': list(self.inputs),
-            'model.uncertainty.names': list(self.names),
-            'model.uncertainty.densities': [p.density.spec() for p in self.parameters],
-            'model.A': [str(e) for row in self.A for e in row],
-            'model.B': [str(e) for row in self.B for e in row],
-            'model.Q': self.Q.ravel().tolist(),
-            'model.R': self.R.ravel().tolist(),
+            'states': list(self.states), 'inputs': list(self.inputs),
+            'parameters': [[p.name, p.density.spec()] for p in self.parameters],
+            'A': [str(e) for row in self.A for e in row],
+            'B': [str(e) for row in self.B for e in row],
+            'Q': self.Q.ravel().tolist(), 'R': self.R.ravel().tolist(),
+            'sample_time': self.sample_time,
         }
 
     @cached_property
     def hash(self) -> str:
-        """Return a short, stable hash of the model's parameters."""
-        blob = json.dumps(self.to_parameters(), sort_keys=True, default=str).encode()
+        """Return a short, stable hash of the model's :meth:`identity`."""
+        blob = json.dumps(self.identity(), sort_keys=True, default=str).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 
-    def summary(self) -> str:
-        """Return a human-readable description of the model."""
+    def summary(self, written: Mapping[str, Sequence[Any]] | None = None) -> str:
+        """Return a human-readable description of the model.
+
+        ``written``: the entries of A and B (``{'A': [...], 'B': [...]}``, row-major) as
+        the user wrote them, shown for the uncertain ones instead of their parsed form.
+        """
         time = ('continuous time' if not self.discrete else
                 f'zero-order hold of the continuous model over T = {self.sample_time:g} s'
                 if self.hold else f'discrete time, sample time {self.sample_time:g} s')
@@ -394,12 +397,12 @@ class UncertainModel:
                      + (', '.join(t.label for t in s.terms) or 'none (deterministic)'))
         for mat in ('A', 'B'):
             rows = getattr(self, mat)
-            written = self.source.get(f'model.{mat}')
+            shown = (written or {}).get(mat)
             unc = [(i, j) for i, r in enumerate(rows) for j, e in enumerate(r)
                    if not e.is_constant()]
 
-            def text(i: int, j: int, rows: Any = rows, written: Any = written) -> str:
-                return str(written[i * len(rows[0]) + j]) if written else str(rows[i][j])
+            def text(i: int, j: int, rows: Any = rows, shown: Any = shown) -> str:
+                return str(shown[i * len(rows[0]) + j]) if shown else str(rows[i][j])
 
             lines.append(f'  uncertain {mat} entries: '
                          + (', '.join(f'{mat}[{i},{j}] = {text(i, j)}' for i, j in unc)

@@ -209,7 +209,7 @@ def test_sample_time_errors_name_the_field(f16):
 
 
 def test_a_discrete_model_file_and_its_report(tmp_path):
-    from pc_robust_ros.params import load_model
+    from pc_robust_ros.params import load_model, parameters_of
 
     p = tmp_path / 'd.yaml'
     p.write_text("""/**:
@@ -228,7 +228,7 @@ def test_a_discrete_model_file_and_its_report(tmp_path):
 """)
     model = load_model(p)
     assert model.discrete and model.sample_time == 0.1 and not model.hold
-    assert model.to_parameters()['model.sample_time'] == 0.1
+    assert parameters_of(model)['model.sample_time'] == 0.1
     r = synthesize(model, 'pc', order=3)
     d = r.to_dict()
     assert d['sample_time'] == 0.1 and d['rho'] == pytest.approx(math.exp(-0.05 * r.alpha))

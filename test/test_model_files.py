@@ -12,6 +12,7 @@ from pc_robust_ros.params import (
     default_params_file,
     load_model,
     model_from_parameters,
+    parameters_of,
     read_parameters,
 )
 
@@ -122,7 +123,7 @@ def test_malformed_files(tmp_path):
 
 
 def test_round_trip_through_flat_parameters(f16):
-    again = model_from_parameters(f16.to_parameters())
+    again = model_from_parameters(parameters_of(f16))
     assert again.hash == f16.hash
     pts = np.linspace(-1, 1, 7)[:, None]
     np.testing.assert_array_equal(again.matrices(pts)[0], f16.matrices(pts)[0])

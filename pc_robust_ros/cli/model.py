@@ -55,7 +55,7 @@ def model_report(read: FileParameters, order: int, truncation: str) -> dict[str,
         'dense_lmi_size': terms * block,
         'split_lmi_blocks': terms if gal.commuting else None,
         'split_block_size': block if gal.commuting else None,
-        'summary': model.summary(),
+        'summary': model.summary(written={m: model.source.get(f'model.{m}') for m in 'AB'}),
     }
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from pc_robust_ros.analysis.tradeoff import EPSILONS, tradeoff_rows
 from pc_robust_ros.core import UncertainModel
-from pc_robust_ros.params import model_from_parameters
+from pc_robust_ros.params import model_from_parameters, parameters_of
 from pc_robust_ros.report.tradeoff import CSV_NAME, PNG_NAME, plot_tradeoff, write_tradeoff_csv
 
 from .common import UsageError, params_arg, read_files
@@ -34,7 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _with_density(model: UncertainModel, spec: str) -> UncertainModel:
-    params = dict(model.to_parameters())
+    params = parameters_of(model)
     params['model.uncertainty.densities'] = [spec] * model.d
     return model_from_parameters(params)
 

@@ -11,6 +11,7 @@ from .model_params import (
     load_model,
     model_from_parameters,
     model_parameters,
+    parameters_of,
     read_model_file,
     resolved_model,
 )
@@ -42,7 +43,7 @@ from .share import PACKAGE, default_params_file, default_settings_file, package_
 __all__ = [
     'ConfigError', 'WILDCARD', 'ROS_OWN', 'is_ros_own', 'read_parameters', 'read_sections',
     'check_not_dropped', 'command_line_sections',
-    'MODEL_KEYS', 'model_parameters', 'model_from_parameters', 'read_model_file',
+    'MODEL_KEYS', 'model_parameters', 'parameters_of', 'model_from_parameters', 'read_model_file',
     'resolved_model', 'load_model', 'ModelCache', 'PACKAGE', 'default_params_file',
     'default_settings_file', 'package_config', 'Setting', 'MODEL_FILE_SETTING', 'NODE_ONLY',
     'SYNTHESIS_SETTINGS', 'SIM_SETTINGS', 'MAX_STEPS', 'check_setting', 'resolve_settings',

@@ -43,8 +43,9 @@ from pc_robust_ros.core.model import RandomParameter, UncertainModel, parse_matr
 from .ros_yaml import ConfigError, parse_ros_scalar, read_parameters
 from .share import default_params_file
 
-__all__ = ['MODEL_KEYS', 'REQUIRED_MODEL_KEYS', 'model_parameters', 'model_from_parameters',
-           'read_model_file', 'resolved_model', 'load_model', 'ModelCache']
+__all__ = ['MODEL_KEYS', 'REQUIRED_MODEL_KEYS', 'model_parameters', 'parameters_of',
+           'model_from_parameters', 'read_model_file', 'resolved_model', 'load_model',
+           'ModelCache']
 
 
 #: The model keys, with the ROS type each takes and what it means.
@@ -162,13 +163,40 @@ def model_from_parameters(params: Mapping[str, Any]) -> UncertainModel:
         return UncertainModel(
             parameters=tuple(parameters), A=mats['model.A'], B=mats['model.B'], Q=Q, R=R,
             states=tuple(states), inputs=tuple(inputs),
-            source={k: mp[k] for k in sorted(mp) if k != 'model.sample_time'},
+            # The record the model hashes: the parameters, and the period once it is one.
+            source={**{k: mp[k] for k in sorted(mp) if k != 'model.sample_time'},
+                    **({'model.sample_time': T} if T else {})},
             sample_time=T,
         )
     except ConfigError:
         raise
     except PcRobustError as exc:
         raise ConfigError(str(exc)) from None
+
+
+def parameters_of(model: UncertainModel) -> dict[str, Any]:
+    """Return the flat ``model.*`` parameters that describe ``model``.
+
+    Its record when it was built from parameters (``model.source``), else written from
+    the model; a model held by zero-order hold adds ``zero_order_hold.sample_time`` (not
+    a model key: a held model is the continuous model plus the hold).
+    """
+    base = model.continuous_model()
+    out = dict(base.source) if base.source else {
+        'model.states': list(base.states),
+        'model.inputs': list(base.inputs),
+        'model.uncertainty.names': list(base.names),
+        'model.uncertainty.densities': [p.density.spec() for p in base.parameters],
+        'model.A': [str(e) for row in base.A for e in row],
+        'model.B': [str(e) for row in base.B for e in row],
+        'model.Q': base.Q.ravel().tolist(),
+        'model.R': base.R.ravel().tolist(),
+    }
+    if model.hold:
+        out['zero_order_hold.sample_time'] = model.sample_time
+    elif model.discrete:
+        out['model.sample_time'] = model.sample_time
+    return out
 
 
 def read_model_file(path: str | Path, node: str | None = None

@@ -8,6 +8,7 @@ from typing import Any
 
 from pc_robust_ros.core.errors import ArgumentError
 from pc_robust_ros.core.model import UncertainModel
+from pc_robust_ros.params import parameters_of
 
 __all__ = ['model_metadata', 'versions_metadata', 'check_metadata', 'as_str']
 
@@ -23,7 +24,7 @@ def model_metadata(model: UncertainModel) -> dict[str, str]:
     Values that are not strings are JSON (``model.A`` is a JSON list of entries).
     """
     out = {'hash': model.hash, 'n': str(model.n), 'm': str(model.m), 'd': str(model.d)}
-    out.update({k: as_str(v) for k, v in model.to_parameters().items()})
+    out.update({k: as_str(v) for k, v in parameters_of(model).items()})
     return out
 
 
