@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import rclpy
 from rosutil import (
+    BIN,
     dump_parameters,
     get_parameters,
     list_parameters,
@@ -33,7 +34,6 @@ from pc_robust_ros.nodes.messages import LATCHED, VOLATILE, matrix_to_msg, msg_t
 from pc_robust_ros.params import MODEL_KEYS, SYNTHESIS_SETTINGS
 
 pytestmark = pytest.mark.ros
-BIN = Path(sys.prefix) / 'bin'
 
 TWO_STATE = """\
 /**:
