@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-import scipy.stats as st
+import scipy.special as sc
 from numpy.typing import NDArray
 
 from .errors import ModelError
@@ -82,8 +82,20 @@ class Density:
         """
         raise NotImplementedError
 
-    @property
-    def _frozen(self) -> st.rv_continuous:
+    def pdf(self, x: FloatArray | float) -> FloatArray:
+        """Evaluate the probability density."""
+        raise NotImplementedError
+
+    def cdf(self, x: FloatArray | float) -> FloatArray:
+        """Evaluate the cumulative distribution."""
+        raise NotImplementedError
+
+    def ppf(self, q: FloatArray | float) -> FloatArray:
+        """Evaluate the quantile function (inverse of the cdf)."""
+        raise NotImplementedError
+
+    def sample(self, rng: np.random.Generator, size: int) -> FloatArray:
+        """Draw ``size`` samples with the given generator."""
         raise NotImplementedError
 
     # -- shared -------------------------------------------------------------
@@ -100,38 +112,31 @@ class Density:
     def __str__(self) -> str:
         return self.spec()
 
-    @cached_property
-    def _dist(self) -> st.rv_continuous:
-        # Freezing a scipy distribution costs about a millisecond: do it once.
-        return self._frozen
-
-    def pdf(self, x: FloatArray | float) -> FloatArray:
-        """Evaluate the probability density."""
-        return self._dist.pdf(x)
-
-    def cdf(self, x: FloatArray | float) -> FloatArray:
-        """Evaluate the cumulative distribution."""
-        return self._dist.cdf(x)
-
-    def ppf(self, q: FloatArray | float) -> FloatArray:
-        """Evaluate the quantile function (inverse of the cdf)."""
-        return self._dist.ppf(q)
-
-    def sample(self, rng: np.random.Generator, size: int) -> FloatArray:
-        """Draw ``size`` samples with the given generator."""
-        return np.asarray(self._dist.rvs(size=size, random_state=rng), dtype=float)
-
+    # The recurrence carries the moments: alpha_0 is the mean, beta_1 the variance, and
+    # the Gauss rule of m nodes integrates x**k exactly for k <= 2m - 1.
     def mean(self) -> float:
         """Return the mean."""
-        return float(self._dist.mean())
+        return float(self.recurrence(1)[0][0])
 
     def var(self) -> float:
         """Return the variance."""
-        return float(self._dist.var())
+        return float(self.recurrence(2)[1][1])
 
     def moment(self, k: int) -> float:
-        """Return the raw moment ``E[x**k]``."""
-        return float(self._dist.moment(k))
+        """Return the raw moment ``E[x**k]``, by the Gauss rule that is exact for it."""
+        alpha, beta = self.recurrence(k // 2 + 1)
+        off = np.sqrt(beta[1:])
+        nodes, vecs = np.linalg.eigh(np.diag(alpha) + np.diag(off, 1) + np.diag(off, -1))
+        return float(vecs[0] ** 2 @ nodes**k)
+
+
+_SQRT_2PI = math.sqrt(2 * math.pi)
+
+
+def _quantile(q: FloatArray | float, x: FloatArray) -> FloatArray:
+    # A quantile is defined for q in [0, 1] only: NaN elsewhere.
+    q = np.asarray(q, dtype=float)
+    return np.where((q >= 0) & (q <= 1), x, np.nan)
 
 
 def _fmt(v: float) -> str:
@@ -174,9 +179,18 @@ class Uniform(Density):
         beta = np.where(k == 0, 1.0, h * h * k * k / np.maximum(4 * k * k - 1, 1))
         return np.full(n, c), beta
 
-    @property
-    def _frozen(self) -> st.rv_continuous:
-        return st.uniform(loc=self.a, scale=self.b - self.a)
+    def pdf(self, x: FloatArray | float) -> FloatArray:
+        x = np.asarray(x, dtype=float)
+        return np.where((x >= self.a) & (x <= self.b), 1.0 / (self.b - self.a), 0.0)
+
+    def cdf(self, x: FloatArray | float) -> FloatArray:
+        return np.clip((np.asarray(x, dtype=float) - self.a) / (self.b - self.a), 0.0, 1.0)
+
+    def ppf(self, q: FloatArray | float) -> FloatArray:
+        return _quantile(q, self.a + np.asarray(q, dtype=float) * (self.b - self.a))
+
+    def sample(self, rng: np.random.Generator, size: int) -> FloatArray:
+        return rng.uniform(0.0, 1.0, size) * (self.b - self.a) + self.a
 
 
 @dataclass(frozen=True)
@@ -204,9 +218,18 @@ class Normal(Density):
         k = np.arange(n, dtype=float)
         return np.full(n, self.mu), np.where(k == 0, 1.0, self.sigma**2 * k)
 
-    @property
-    def _frozen(self) -> st.rv_continuous:
-        return st.norm(loc=self.mu, scale=self.sigma)
+    def pdf(self, x: FloatArray | float) -> FloatArray:
+        z = (np.asarray(x, dtype=float) - self.mu) / self.sigma
+        return np.exp(-0.5 * z * z) / (_SQRT_2PI * self.sigma)
+
+    def cdf(self, x: FloatArray | float) -> FloatArray:
+        return sc.ndtr((np.asarray(x, dtype=float) - self.mu) / self.sigma)
+
+    def ppf(self, q: FloatArray | float) -> FloatArray:
+        return _quantile(q, self.mu + self.sigma * sc.ndtri(np.asarray(q, dtype=float)))
+
+    def sample(self, rng: np.random.Generator, size: int) -> FloatArray:
+        return rng.standard_normal(size) * self.sigma + self.mu
 
 
 @dataclass(frozen=True)
@@ -257,9 +280,26 @@ class Beta(Density):
         beta[:1] = 1.0
         return c + h * at, beta
 
-    @property
-    def _frozen(self) -> st.rv_continuous:
-        return st.beta(self.alpha, self.beta, loc=self.a, scale=self.b - self.a)
+    def pdf(self, x: FloatArray | float) -> FloatArray:
+        h = self.b - self.a
+        t = (np.asarray(x, dtype=float) - self.a) / h
+        inside = (t >= 0) & (t <= 1)
+        tc = np.clip(t, 0.0, 1.0)
+        with np.errstate(divide='ignore'):
+            log = (sc.xlogy(self.alpha - 1, tc) + sc.xlog1py(self.beta - 1, -tc)
+                   - sc.betaln(self.alpha, self.beta))
+        return np.where(inside, np.exp(log) / h, 0.0)
+
+    def cdf(self, x: FloatArray | float) -> FloatArray:
+        t = np.clip((np.asarray(x, dtype=float) - self.a) / (self.b - self.a), 0.0, 1.0)
+        return sc.betainc(self.alpha, self.beta, t)
+
+    def ppf(self, q: FloatArray | float) -> FloatArray:
+        t = sc.betaincinv(self.alpha, self.beta, np.asarray(q, dtype=float))
+        return _quantile(q, self.a + t * (self.b - self.a))
+
+    def sample(self, rng: np.random.Generator, size: int) -> FloatArray:
+        return rng.beta(self.alpha, self.beta, size) * (self.b - self.a) + self.a
 
 
 @dataclass(frozen=True)
@@ -289,9 +329,21 @@ class Gamma(Density):
         beta = np.where(j == 0, 1.0, self.theta**2 * j * (j + self.k - 1))
         return alpha, beta
 
-    @property
-    def _frozen(self) -> st.rv_continuous:
-        return st.gamma(self.k, scale=self.theta)
+    def pdf(self, x: FloatArray | float) -> FloatArray:
+        t = np.asarray(x, dtype=float) / self.theta
+        tc = np.maximum(t, 0.0)
+        with np.errstate(divide='ignore'):
+            log = sc.xlogy(self.k - 1, tc) - tc - sc.gammaln(self.k)
+        return np.where(t >= 0, np.exp(log) / self.theta, 0.0)
+
+    def cdf(self, x: FloatArray | float) -> FloatArray:
+        return sc.gammainc(self.k, np.maximum(np.asarray(x, dtype=float), 0.0) / self.theta)
+
+    def ppf(self, q: FloatArray | float) -> FloatArray:
+        return _quantile(q, self.theta * sc.gammaincinv(self.k, np.asarray(q, dtype=float)))
+
+    def sample(self, rng: np.random.Generator, size: int) -> FloatArray:
+        return rng.standard_gamma(self.k, size) * self.theta
 
 
 # -- bounded densities beyond the Wiener-Askey scheme -------------------------
@@ -404,7 +456,7 @@ class TruncatedNormal(_Discretised):
                  f'truncated_normal(mu, sigma, a, b) needs finite a < b, '
                  f'got a={self.a}, b={self.b}')
         za, zb = (self.a - self.mu) / self.sigma, (self.b - self.mu) / self.sigma
-        _require(st.norm.cdf(zb) - st.norm.cdf(za) > 1e-12,
+        _require(float(sc.ndtr(zb) - sc.ndtr(za)) > 1e-12,
                  f'truncated_normal: [a, b] = [{self.a}, {self.b}] holds no probability mass')
 
     @property
@@ -418,22 +470,30 @@ class TruncatedNormal(_Discretised):
     def _pdf_raw(self, x: FloatArray) -> FloatArray:
         return np.exp(-0.5 * ((x - self.mu) / self.sigma) ** 2)
 
-    @property
-    def _frozen(self) -> st.rv_continuous:
+    @cached_property
+    def _tail(self) -> tuple[float, float, float, float]:
+        # The cdf in the tail where the mass lies: reflected (sign -1) when the
+        # interval's mass is on the right, so that ndtr keeps its relative precision.
         za, zb = (self.a - self.mu) / self.sigma, (self.b - self.mu) / self.sigma
-        return st.truncnorm(za, zb, loc=self.mu, scale=self.sigma)
+        sign = -1.0 if za + zb > 0 else 1.0
+        lo, hi = sorted((sign * za, sign * zb))
+        return sign, lo, float(sc.ndtr(lo)), float(sc.ndtr(hi) - sc.ndtr(lo))
 
-    def pdf(self, x: FloatArray | float) -> FloatArray:
-        return self._dist.pdf(x)
+    def cdf(self, x: FloatArray | float) -> FloatArray:
+        sign, _, p_lo, mass = self._tail
+        z = (np.clip(np.asarray(x, dtype=float), self.a, self.b) - self.mu) / self.sigma
+        below = np.clip((sc.ndtr(sign * z) - p_lo) / mass, 0.0, 1.0)
+        return below if sign > 0 else 1.0 - below
 
-    def moment(self, k: int) -> float:
-        return float(self._dist.moment(k))
+    def ppf(self, q: FloatArray | float) -> FloatArray:
+        sign, _, p_lo, mass = self._tail
+        qq = np.asarray(q, dtype=float)
+        u = qq if sign > 0 else 1.0 - qq
+        z = sign * sc.ndtri(p_lo + u * mass)
+        return _quantile(q, np.clip(self.mu + self.sigma * z, self.a, self.b))
 
-    def mean(self) -> float:
-        return float(self._dist.mean())
-
-    def var(self) -> float:
-        return float(self._dist.var())
+    def sample(self, rng: np.random.Generator, size: int) -> FloatArray:
+        return self.ppf(rng.uniform(size=size))
 
 
 @dataclass(frozen=True)
@@ -513,10 +573,6 @@ class Tabulated(_Discretised):
 
     def sample(self, rng: np.random.Generator, size: int) -> FloatArray:
         return self.ppf(rng.uniform(size=size))
-
-    @property
-    def _frozen(self) -> st.rv_continuous:  # pragma: no cover - not used
-        raise NotImplementedError
 
 
 # -- model-file syntax --------------------------------------------------------

@@ -9,7 +9,7 @@ theory bounds V with confidence 1 - β.
 of uncertain convex programs"): a convex scenario program has at most ζ support
 constraints, and then P^N{V > ε} <= Σ_{i<ζ} C(N, i) ε^i (1 - ε)^(N-i), the
 binomial tail P(Bin(N, ε) <= ζ - 1). The bound ε is the root of
-``binom.cdf(ζ - 1, N, ε) = β``; it depends on ζ, N and β only.
+``P(Bin(N, ε) <= ζ - 1) = β`` (``scipy.special.bdtr``); it depends on ζ, N and β only.
 
 **A posteriori, "wait and judge"** (Campi & Garatti 2018, "Wait-and-judge scenario
 optimization"): with s* the number of support constraints the solve actually has,
@@ -27,8 +27,8 @@ the equation reads
 
     β P(Bin(N+1, ε) >= k+1) = (k + 1) P(Bin(N+1, ε) = k+1),
 
-which is solved here in logarithms (``binom.logsf``, ``binom.logpmf``), stable
-for N up to millions. Its left side over its right grows from β/(k + 1) < 1 at
+which is solved here in logarithms (the tail by ``scipy.special.bdtrc``, the pmf by
+``gammaln``), stable for N up to millions. Its left side over its right grows from β/(k + 1) < 1 at
 ε → 0 to infinity at ε → 1.
 
 **Counting support constraints.** A sample is a support constraint when removing
@@ -51,8 +51,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from scipy.optimize import brentq
-from scipy.stats import binom
+import scipy.special as sc
 
 from .errors import ArgumentError, DesignError
 from .problem import Problem
@@ -89,7 +88,9 @@ def scenario_epsilon(zeta: int, samples: int, beta: float) -> float:
     _check_beta(beta)
     if samples <= zeta:
         return 1.0
-    f = lambda eps: float(binom.cdf(zeta - 1, samples, eps)) - beta  # noqa: E731
+    from scipy.optimize import brentq  # where it is used: see core/region.py
+
+    f = lambda eps: float(sc.bdtr(zeta - 1, samples, eps)) - beta  # noqa: E731
     return float(brentq(f, 1e-15, 1.0 - 1e-15, xtol=1e-14, rtol=1e-12))
 
 
@@ -122,8 +123,9 @@ def wait_and_judge_epsilon(support: int, zeta: int, samples: int, beta: float) -
     log_lhs0 = math.log(beta) - math.log(k + 1)
 
     def f(eps: float) -> float:
-        return log_lhs0 + float(binom.logsf(k, N + 1, eps)) - float(
-            binom.logpmf(k + 1, N + 1, eps))
+        return log_lhs0 + _log_sf(k, N + 1, eps) - _log_pmf(k + 1, N + 1, eps)
+
+    from scipy.optimize import brentq
 
     lo, hi = 1e-300, 1.0 - 1e-16
     if f(hi) <= 0:
@@ -131,6 +133,18 @@ def wait_and_judge_epsilon(support: int, zeta: int, samples: int, beta: float) -
     # Bracket in log ε first: the root can be far below 1 / N for tiny β.
     return float(brentq(f, max(lo, _lower_bracket(f)), hi, xtol=1e-300, rtol=1e-13,
                         maxiter=500))
+
+
+def _log_sf(k: int, n: int, p: float) -> float:
+    # log P(Bin(n, p) > k)
+    with np.errstate(divide='ignore'):
+        return float(np.log(sc.bdtrc(k, n, p)))
+
+
+def _log_pmf(k: int, n: int, p: float) -> float:
+    # log P(Bin(n, p) = k), in logarithms throughout
+    return float(sc.gammaln(n + 1) - sc.gammaln(k + 1) - sc.gammaln(n - k + 1)
+                 + sc.xlogy(k, p) + sc.xlog1py(n - k, -p))
 
 
 def _lower_bracket(f: Any) -> float:

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.special as sc
 from numpy.typing import NDArray
 
 from .budget import Budget, BudgetError
@@ -290,11 +291,9 @@ def clopper_pearson_lower(successes: int, trials: int, confidence: float) -> flo
     The bound p_lo with ``P(Binomial(trials, p_lo) >= successes) = 1 - confidence``,
     i.e. the ``1 - confidence`` quantile of Beta(successes, trials - successes + 1).
     """
-    from scipy.stats import beta
-
     if successes <= 0:
         return 0.0
-    return float(beta.ppf(1.0 - confidence, successes, trials - successes + 1))
+    return float(sc.betaincinv(successes, trials - successes + 1, 1.0 - confidence))
 
 
 @dataclass(frozen=True)

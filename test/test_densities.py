@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 import scipy.special as sps
+import scipy.stats as st
 from truth import jacobi_matrix
 
 from pc_robust_ros.core.densities import (
@@ -148,7 +149,43 @@ def test_truncated_normal_moments():
     d = TruncatedNormal(0.3, 0.8, -1.0, 2.0)
     x, w = gauss_rule(d, 10)
     for k in range(1, 8):
-        assert float(w @ x**k) == pytest.approx(d._frozen.moment(k), rel=1e-11)
+        assert float(w @ x**k) == pytest.approx(
+            st.truncnorm(-1.625, 2.125, loc=0.3, scale=0.8).moment(k), rel=1e-11)
+    assert d.moment(5) == pytest.approx(float(w @ x**5), rel=1e-12)
+
+
+# The densities evaluate through scipy.special and draw through numpy's generator
+# (scipy.stats takes a second to import, in every node and command). scipy.stats is
+# the independent reference: the same values, and the same draws from the same seed.
+SCIPY_PAIRS = [
+    (Uniform(-1.5, 2.0), st.uniform(-1.5, 3.5)),
+    (Normal(0.3, 0.5), st.norm(0.3, 0.5)),
+    (Beta(2, 3, -1, 1), st.beta(2, 3, loc=-1, scale=2)),
+    (Beta(0.5, 0.7, 0, 2), st.beta(0.5, 0.7, loc=0, scale=2)),
+    (Gamma(2, 1.5), st.gamma(2, scale=1.5)),
+    (Gamma(0.6, 1), st.gamma(0.6)),
+    (TruncatedNormal(0, 1, -2, 2), st.truncnorm(-2, 2)),
+    (TruncatedNormal(1, 0.5, 2, 4), st.truncnorm(2, 6, loc=1, scale=0.5)),
+    (TruncatedNormal(0, 1, -9, -7), st.truncnorm(-9, -7)),
+    (TruncatedNormal(0, 1, 7, 9), st.truncnorm(7, 9)),
+]
+
+
+@pytest.mark.parametrize(('density', 'reference'), SCIPY_PAIRS,
+                         ids=[str(d) for d, _ in SCIPY_PAIRS])
+def test_values_and_draws_agree_with_scipy_stats(density, reference):
+    lo, hi = density.support
+    lo, hi = max(lo, reference.ppf(1e-9)), min(hi, reference.ppf(1 - 1e-9))
+    x = np.linspace(lo - 0.5, hi + 0.5, 1001)
+    q = np.r_[-0.1, np.linspace(0, 1, 501), 1.1]
+    np.testing.assert_allclose(density.pdf(x), reference.pdf(x), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(density.cdf(x), reference.cdf(x), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(density.ppf(q), reference.ppf(q), rtol=1e-9, atol=1e-12)
+    assert density.mean() == pytest.approx(reference.mean(), rel=1e-12, abs=1e-12)
+    assert density.var() == pytest.approx(reference.var(), rel=1e-11)
+    draws = density.sample(np.random.default_rng(7), 1000)
+    expected = reference.rvs(size=1000, random_state=np.random.default_rng(7))
+    np.testing.assert_allclose(draws, expected, rtol=1e-12, atol=1e-13)
 
 
 def test_tabulated_cdf_ppf_and_sampling(rng):
