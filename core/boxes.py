@@ -49,7 +49,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import minimize
 
 from .errors import SynthesisError
 from .model import UncertainModel
@@ -541,6 +540,8 @@ def _slsqp(search: BoxSearch, start: FloatArray) -> None:
     def mass_jac(x: FloatArray) -> FloatArray:
         w = np.maximum(widths(x), 1e-300)
         return np.repeat(-sp.excluded / w, 2)
+
+    from scipy.optimize import minimize  # where it is used: see core/region.py
 
     bounds = [(float(f), 1.0) for f in sp.lower_bounds()]
     try:

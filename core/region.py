@@ -13,14 +13,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linprog
-from scipy.spatial import ConvexHull, QhullError
 
 from .model import UncertainModel
+
+if TYPE_CHECKING:
+    from scipy.spatial import ConvexHull
 
 __all__ = ['PointSet', 'hull_vertices', 'reduce_points', 'certified_region',
            'MASS_SAMPLES', 'MASS_SEED']
@@ -113,6 +114,10 @@ def hull_vertices(g: FloatArray) -> tuple[NDArray[np.intp], str]:
                               'facets would exceed the memory and time budget; all points kept')
     if J <= rank + 1:
         return np.arange(J), 'points form a simplex'
+    # scipy.spatial and scipy.optimize import where they are used: together they take
+    # 0.25 s, at the start of every node, worker and command that never needs them.
+    from scipy.spatial import ConvexHull, QhullError
+
     try:
         hull = ConvexHull(z)
     except QhullError as exc:
@@ -193,6 +198,8 @@ def _distance_to_hull(pts: FloatArray, x: FloatArray) -> float:
     a_eq[:r, k + r:] = -np.eye(r)
     a_eq[r, :k] = 1.0
     cost = np.concatenate([np.zeros(k), np.ones(2 * r)])
+    from scipy.optimize import linprog
+
     # HiGHS's default feasibility tolerance (1e-7) is far above the 1e-10 that decides.
     res = linprog(cost, A_eq=a_eq, b_eq=np.append(x, 1.0), bounds=(0, None), method='highs',
                   options={'primal_feasibility_tolerance': 1e-10,
@@ -219,6 +226,8 @@ class _Hull:
 
     @classmethod
     def of(cls, g_pts: FloatArray) -> _Hull:
+        from scipy.spatial import ConvexHull
+
         centre, basis, rank = _affine_frame(g_pts)
         zp = (g_pts - centre) @ basis.T
         return cls(centre, basis, rank, ConvexHull(zp) if rank >= 2 else None, zp)

@@ -14,6 +14,8 @@ hidden by a lazy import means a piece sits in the wrong module.
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -250,3 +252,19 @@ def test_core_imports_no_core_module_lazily():
                      imports(module, path, typing=False)
                      if is_lazy and target.startswith('pc_robust_ros.core.')]
     assert not lazy, f'lazy imports inside core (a cycle hidden, or a piece misplaced): {lazy}'
+
+
+# Every node, solve worker and command starts a Python process (a test run starts over
+# 200). scipy.stats alone takes about a second to import there, and scipy.optimize with
+# scipy.spatial 0.25 s: scipy.special computes what the densities and bounds need, and
+# the hull, the LP and the root finders import where they are used.
+def test_no_entry_point_imports_scipy_stats_optimize_or_spatial():
+    entries = ['pc_robust_ros.cli.main', 'pc_robust_ros.nodes.synthesis',
+               'pc_robust_ros.nodes.simulator', 'pc_robust_ros.nodes.solve_worker',
+               'pc_robust_ros.nodes.replay']
+    code = (f'import sys\nfor m in {entries!r}:\n    __import__(m)\n'
+            f"print(sorted(m for m in sys.modules if m.split('.')[:2] in "
+            f"(['scipy', 'stats'], ['scipy', 'optimize'], ['scipy', 'spatial'])))")
+    out = subprocess.run([sys.executable, '-P', '-c', code], capture_output=True, text=True,
+                         check=True, timeout=120)
+    assert out.stdout.strip() == '[]'
