@@ -10,6 +10,7 @@ from pc_robust_ros.core.errors import DesignError
 from pc_robust_ros.core.problem import sample_parameters
 from pc_robust_ros.core.region import hull_vertices
 from pc_robust_ros.core.scenario import scenario_epsilon
+from pc_robust_ros.core.verify import cost_lmi_max
 
 
 @pytest.mark.parametrize(('method', 'kw'), [('pc', {'order': 5}), ('pc', {'order': 20}),
@@ -24,15 +25,19 @@ def test_f16_reduced_against_full(f16, method, kw):
     assert full.blocks.reduced is False and red.blocks.reduced is True
 
 
-@pytest.mark.slow  # over 5 s
-def test_f16_mc_2000_reduced_against_full(f16):
+def test_f16_mc_2000_reduced_is_optimal_for_all_2000_samples(f16):
+    # The reduced program keeps the 2 hull vertices of 2000 samples: a relaxation, so its
+    # optimum bounds the full one from above. Its answer satisfies Theorem 3's LMI at
+    # every one of the 2000 samples (in P = Y^-1, K = W Y^-1, by congruence and Schur),
+    # so it is feasible for the full program and the two optima are equal. (The full
+    # 2000-block solve itself is bench_synthesis's f16_mc with reduced: false.)
     red = synthesize(f16, 'mc', samples=2000, seed=11)
-    # The full problem has 2000 nearly redundant blocks; cvxopt solves it directly.
-    full = synthesize(f16, 'mc', samples=2000, seed=11, reduce=False, solver='cvxopt',
-                      verify=False, worst_case_reference=False)
     assert (red.blocks.points, red.blocks.hull_vertices, red.blocks.count) == (2000, 2, 2)
-    assert full.status == 'optimal' and full.blocks.count == 2000
-    assert red.trace_y == pytest.approx(full.trace_y, rel=1e-7)
+    assert red.status == 'optimal'
+    delta = sample_parameters(f16, 2000, 11)
+    K, P = np.asarray(red.K), np.asarray(red.P)
+    lam = cost_lmi_max(f16, P, K, 0.0, f16.closed_loop(K, delta))
+    assert lam.shape == (2000,) and lam.max() <= 1e-12
 
 
 def test_tensor_grid_reduces_to_its_four_corners(f16):
