@@ -40,9 +40,10 @@ $(VENV)/.installed: $(VENV)/.deps $(SOURCES)
 	rm -rf build *.egg-info
 	touch $@
 
-# Two workers (pytest-xdist) on the two cores; test/conftest.py gives each a ROS domain.
+# Three workers (pytest-xdist) on the two cores: many tests wait on nodes (measured, on
+# 2 cores: -n 2 293 s, -n 3 246 s); test/conftest.py gives each a ROS domain.
 test: install
-	@rc=0; $(VENV)/bin/pytest -q -n 2 --dist worksteal test || rc=$$?; \
+	@rc=0; $(VENV)/bin/pytest -q -n 3 --dist worksteal test || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; rc=0; fi; exit $$rc
 
 # The suite against the newest releases of every dependency, in .venv-latest.

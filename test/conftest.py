@@ -16,8 +16,8 @@ PREFIX = Path(sys.prefix)
 # Isolate every test run on the ROS graph: its own domain, loopback only, and the
 # ament index of the venv the package is installed in.
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
-# Under pytest-xdist (`make test` runs two workers), each worker is a graph of its own:
-# the nodes of its tests have the same names as the other worker's.
+# Under pytest-xdist (`make test` runs three workers), each worker is a graph of its own:
+# the nodes of its tests have the same names as the other workers'.
 if os.environ.get('PYTEST_XDIST_WORKER', '').startswith('gw'):
     os.environ['ROS_DOMAIN_ID'] = str((int(os.environ['ROS_DOMAIN_ID'])
                                        + int(os.environ['PYTEST_XDIST_WORKER'][2:])) % 102)
