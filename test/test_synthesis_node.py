@@ -1,6 +1,7 @@
 """The synthesis node, in process and as a separate process, through real rclpy clients."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -473,3 +474,38 @@ def test_a_model_file_set_is_read_and_built_once_and_handed_to_the_worker_as_bui
     finally:
         node.close()
         node.destroy_node()
+
+
+def _children(pid):
+    """The PIDs of a process's children, from /proc."""
+    out = []
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        out += [int(c) for c in (task / 'children').read_text().split()]
+    return out
+
+
+def _cmdline(pid):
+    return Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+
+
+def test_the_first_worker_is_forked_and_one_that_died_is_replaced(ros, f16_yaml, tmp_path):
+    # The node forks its first worker before rclpy's context starts its DDS threads: the
+    # worker runs the node's own command line, with the numerics loaded. A worker that
+    # dies is replaced by a spawned one (the node runs DDS threads by then), and the
+    # call after the death is answered.
+    client = rclpy.create_node('worker_client')
+    with running('synthesis_node', '--ros-args', '--params-file', str(f16_yaml),
+                 log_dir=tmp_path) as proc:
+        res = trigger(client, '/pc_synthesis/synthesize')
+        assert res.success, res.message
+        (worker,) = _children(proc.pid)
+        assert _cmdline(worker) == _cmdline(proc.pid)
+        os.kill(worker, signal.SIGKILL)
+        assert wait_until(lambda: worker not in _children(proc.pid), 20)
+        res = trigger(client, '/pc_synthesis/synthesize')
+        assert not res.success and 'the solver process died' in res.message, res.message
+        res = trigger(client, '/pc_synthesis/synthesize')
+        assert res.success and 'optimal' in res.message, res.message
+        spawned = [c for c in _children(proc.pid) if b'--multiprocessing-fork' in _cmdline(c)]
+        assert len(spawned) == 1
+    client.destroy_node()

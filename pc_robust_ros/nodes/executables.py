@@ -16,9 +16,16 @@ from __future__ import annotations
 
 import faulthandler
 import importlib
+import os
 import signal
 
-__all__ = ['synthesis_node', 'synthesis_lifecycle_node', 'f16_sim_node']
+__all__ = ['synthesis_node', 'synthesis_lifecycle_node', 'f16_sim_node', 'SINGLE_THREADED']
+
+#: The solve worker's matrices are small: BLAS threads only contend with the node's
+#: executor and DDS threads for the cores (measured: slower, and erratic). numpy reads
+#: these when it is imported: the synthesis node's executable sets them before its
+#: imports (its worker is forked with numpy loaded), and a spawned worker inherits them.
+SINGLE_THREADED = {'OPENBLAS_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1'}
 
 
 def _run(module: str, main: str = 'main') -> int:
@@ -46,6 +53,8 @@ def _run(module: str, main: str = 'main') -> int:
 
 def synthesis_node() -> int:
     """Run :mod:`pc_robust_ros.nodes.synthesis`."""
+    for var, value in SINGLE_THREADED.items():
+        os.environ.setdefault(var, value)
     return _run('pc_robust_ros.nodes.synthesis')
 
 

@@ -9,6 +9,12 @@ never unblocks it), and the worker's initializer ignores SIGINT before it unbloc
 so a SIGINT that came in between is dropped. The node stops the worker itself
 (:meth:`SolvePool.close`).
 
+The synthesis node's first worker is forked (:func:`fork_early`) before rclpy starts
+its context, when the process has no thread but the main one: it starts with the
+numerics already imported (a spawned worker imports them again, about 1 s of CPU).
+Every later worker (a restart after the worker died, a lifecycle node's configure) is
+spawned: never fork a process that runs DDS threads.
+
 This module imports neither rclpy nor the node: the worker imports it to run
 :func:`solve_job`, and needs only the numerics.
 """
@@ -18,13 +24,16 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import threading
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any
 
 from pc_robust_ros.core.model import UncertainModel
 from pc_robust_ros.params import design_arguments
 
-__all__ = ['SolvePool', 'solve_job']
+from .executables import SINGLE_THREADED
+
+__all__ = ['SolvePool', 'solve_job', 'fork_early', 'solve_pool', 'release_early']
 
 #: Seconds close() waits for a terminated worker before it kills it.
 TERMINATE_S = 5.0
@@ -61,17 +70,13 @@ def _warm_up() -> bool:
 class SolvePool:
     """One worker process for solves; started at once and warmed up (imports done)."""
 
-    def __init__(self) -> None:
-        # The worker's matrices are small: BLAS threads only contend with the node's
-        # executor and DDS threads for the cores (measured: slower, and erratic).
-        # The spawned child reads these when it imports numpy.
-        for var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
-            os.environ.setdefault(var, '1')
-        # 'spawn': never fork a process that runs DDS threads.
+    def __init__(self, start: str = 'spawn') -> None:
+        for var, value in SINGLE_THREADED.items():
+            os.environ.setdefault(var, value)
         self._pool = ProcessPoolExecutor(max_workers=1, initializer=_ignore_sigint,
-                                         mp_context=multiprocessing.get_context('spawn'))
-        # A spawn pool starts its process in the submitting thread: block SIGINT there,
-        # so that the child starts with it blocked (see the module docstring).
+                                         mp_context=multiprocessing.get_context(start))
+        # The pool starts its process in the submitting thread: block SIGINT there, so
+        # that the child starts with it blocked (see the module docstring).
         old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             self._pool.submit(_warm_up)
@@ -103,3 +108,40 @@ class SolvePool:
         # worker was still starting.
         if manager is not None:
             manager.join(TERMINATE_S)
+
+
+_early: SolvePool | None = None
+
+
+def fork_early() -> None:
+    """Fork the first worker now, if this process has no thread but the main one.
+
+    Call it before rclpy starts its context (DDS starts threads then; a fork of a
+    process with threads can inherit a lock that some thread held). With any other
+    thread running, nothing is forked and :func:`solve_pool` spawns a worker.
+    """
+    global _early
+    if _early is not None or threading.active_count() > 1:
+        return
+    # SIGINT is held back until the pool is kept: a Ctrl-C now stops the node later,
+    # by which time release_early() knows the worker.
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        _early = SolvePool('fork')
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def solve_pool() -> SolvePool:
+    """Return the early worker (once), or else a newly spawned one."""
+    global _early
+    pool, _early = _early, None
+    return pool if pool is not None else SolvePool()
+
+
+def release_early() -> None:
+    """End the early worker if no node took it (a node that failed to start)."""
+    global _early
+    pool, _early = _early, None
+    if pool is not None:
+        pool.close()

@@ -29,6 +29,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 import numpy as np
+import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -44,7 +45,7 @@ from pc_robust_ros.runs.report import GainModel, SynthesisReport
 
 from .messages import LATCHED, REQUESTS, matrix_to_msg
 from .parameters import NodeParameters, run_node
-from .solve_worker import SolvePool
+from .solve_worker import SolvePool, fork_early, release_early, solve_pool
 
 __all__ = ['SynthesisNode', 'SynthesisLifecycleNode', 'main', 'lifecycle_main']
 
@@ -67,7 +68,7 @@ class _Synthesis:
         self._gain_model: GainModel | None = None
         self._closing = False
         self._publishing = False
-        self._pool = SolvePool()
+        self._pool = solve_pool()
         self._group = ReentrantCallbackGroup()
         self._diag_group = MutuallyExclusiveCallbackGroup()
         self._gain_pub = create_publisher(Float64MultiArray, '~/gain', LATCHED)
@@ -324,7 +325,12 @@ def _one_line(r: SynthesisResult) -> str:
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM; exit 0 on a clean stop, 2 on bad parameters."""
-    return run_node(SynthesisNode, 'synthesis_node', num_threads=4, args=args)
+    try:
+        if not rclpy.ok():  # no context yet, so no DDS thread: fork the worker now
+            fork_early()
+        return run_node(SynthesisNode, 'synthesis_node', num_threads=4, args=args)
+    finally:
+        release_early()
 
 
 def lifecycle_main(args: list[str] | None = None) -> int:
