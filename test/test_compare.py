@@ -234,6 +234,7 @@ def test_decay_rate_fit(comparison):
     assert quantile([1.0, 2.0, 3.0], 0.5) == 2.0
 
 
+@pytest.mark.slow  # over 5 s
 def test_outputs_files_tables_and_report(comparison, tmp_path):
     files, warnings = write_outputs(comparison, tmp_path / 'cmp')
     assert warnings == []
@@ -273,6 +274,7 @@ def _parser():
     return p
 
 
+@pytest.mark.slow  # over 5 s
 def test_cli_json_and_table(runs, tmp_path, capsys):
     paths = [str(runs[k][0]) for k in ('pc', 'mc', 'wc', 'zero')]
     code = run(_parser().parse_args([*paths, '--out', str(tmp_path / 'a'), '--json']))

@@ -81,6 +81,7 @@ def test_galerkin_per_term_rule_matches_the_full_tensor_rule():
             assert np.abs(G - T).max() < 1e-13
 
 
+@pytest.mark.slow  # over 5 s
 def test_chunked_paths_give_the_same_values(monkeypatch):
     """Hull tests, verification, the sampled certificate and projection with tiny chunks."""
     m = coupled_model(True, 3)

@@ -98,6 +98,7 @@ def test_certify_a_gain_from_a_synthesize_json(tmp_path, f16_yaml):
         r.stdout
 
 
+@pytest.mark.slow  # over 5 s
 def test_tradeoff_writes_a_csv_and_a_png(tmp_path, normal_yaml):
     out = tmp_path / 'curve'
     done = run('tradeoff', '--params', str(normal_yaml), '--points', '2', '--out', str(out),

@@ -97,6 +97,7 @@ def test_the_lifecycle_transitions(ros, f16_yaml, tmp_path):
     client.destroy_node()
 
 
+@pytest.mark.slow  # over 5 s
 def test_ctrl_c_in_every_state_is_a_clean_stop(ros, f16_yaml, tmp_path):
     client = rclpy.create_node('lifecycle_stop_client')
     for steps in ([], ['configure'], ['configure', 'activate']):

@@ -288,6 +288,7 @@ def test_the_expected_cost_alone_is_left_out_when_time_runs_out(f16):
     assert v['expected_cost_method'] == f'skipped: {v["skipped"]["expected_cost"]}'
 
 
+@pytest.mark.slow  # over 5 s
 def test_theorem1_on_the_factors_agrees_with_the_dense_lmi_through_cvxpy():
     """Theorem 1 (a bisection with the equality tr P = n) of a 9-state gain on the factors
     (46 variables), against the same bisection posed densely in cvxpy (CVXOPT); the

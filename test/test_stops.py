@@ -71,6 +71,7 @@ def test_ctrl_c_during_a_solve_and_a_run_stops_both_quietly(f16_yaml, tmp_path):
     assert (run_dir / 'metadata.yaml').is_file()
 
 
+@pytest.mark.slow  # over 5 s
 def test_ctrl_c_right_at_ready_never_prints_noise(f16_yaml, tmp_path):
     # The window where the worker starts: SIGINT 0-0.1 s after ready printed
     # "Exception ignored ... OSError: [Errno 9] Bad file descriptor" in 3 of 16 runs.

@@ -183,6 +183,7 @@ def test_theorem2_meets_the_decay_rate(f16):
     assert r.verification.max_real_eig <= -0.25 + 1e-6
 
 
+@pytest.mark.slow  # over 5 s
 def test_theorem2_maximises_the_decay_rate(f16):
     r = synthesize(f16, 'pc', order=5, theorem=2, maximize_decay=True, cost_bound=10.0)
     assert r.status == 'optimal' and r.alpha > 0.3
