@@ -112,8 +112,9 @@ class Density:
     def __str__(self) -> str:
         return self.spec()
 
-    # The recurrence carries the moments: alpha_0 is the mean, beta_1 the variance, and
-    # the Gauss rule of m nodes integrates x**k exactly for k <= 2m - 1.
+    # The recurrence carries the first two moments: alpha_0 is the mean, beta_1 the
+    # variance. Higher moments: core.pc.gauss_rule(density, k // 2 + 1) integrates x**k
+    # exactly.
     def mean(self) -> float:
         """Return the mean."""
         return float(self.recurrence(1)[0][0])
@@ -121,13 +122,6 @@ class Density:
     def var(self) -> float:
         """Return the variance."""
         return float(self.recurrence(2)[1][1])
-
-    def moment(self, k: int) -> float:
-        """Return the raw moment ``E[x**k]``, by the Gauss rule that is exact for it."""
-        alpha, beta = self.recurrence(k // 2 + 1)
-        off = np.sqrt(beta[1:])
-        nodes, vecs = np.linalg.eigh(np.diag(alpha) + np.diag(off, 1) + np.diag(off, -1))
-        return float(vecs[0] ** 2 @ nodes**k)
 
 
 _SQRT_2PI = math.sqrt(2 * math.pi)
@@ -471,22 +465,22 @@ class TruncatedNormal(_Discretised):
         return np.exp(-0.5 * ((x - self.mu) / self.sigma) ** 2)
 
     @cached_property
-    def _tail(self) -> tuple[float, float, float, float]:
+    def _tail(self) -> tuple[float, float, float]:
         # The cdf in the tail where the mass lies: reflected (sign -1) when the
         # interval's mass is on the right, so that ndtr keeps its relative precision.
         za, zb = (self.a - self.mu) / self.sigma, (self.b - self.mu) / self.sigma
         sign = -1.0 if za + zb > 0 else 1.0
         lo, hi = sorted((sign * za, sign * zb))
-        return sign, lo, float(sc.ndtr(lo)), float(sc.ndtr(hi) - sc.ndtr(lo))
+        return sign, float(sc.ndtr(lo)), float(sc.ndtr(hi) - sc.ndtr(lo))
 
     def cdf(self, x: FloatArray | float) -> FloatArray:
-        sign, _, p_lo, mass = self._tail
+        sign, p_lo, mass = self._tail
         z = (np.clip(np.asarray(x, dtype=float), self.a, self.b) - self.mu) / self.sigma
         below = np.clip((sc.ndtr(sign * z) - p_lo) / mass, 0.0, 1.0)
         return below if sign > 0 else 1.0 - below
 
     def ppf(self, q: FloatArray | float) -> FloatArray:
-        sign, _, p_lo, mass = self._tail
+        sign, p_lo, mass = self._tail
         qq = np.asarray(q, dtype=float)
         u = qq if sign > 0 else 1.0 - qq
         z = sign * sc.ndtri(p_lo + u * mass)
