@@ -96,6 +96,25 @@ def test_the_readmes_coverage_session_is_what_the_command_prints(capsys, monkeyp
     for line in shown:
         if '(...)' in line:  # cut in the README: the start and the end are the command's
             head, *_, tail = line.split('(...)')
-            assert any(p.startswith(head) and p.endswith(tail) for p in printed), line
+            assert any(same_text(p[:len(head)], head) and p.endswith(tail)
+                       for p in printed), line
         elif not line.lstrip().startswith('solve '):  # the time varies
-            assert line in printed
+            assert any(same_text(p, line) for p in printed), line
+
+
+NUMBER = re.compile(r'-?\d+\.\d+(?:e[-+]?\d+)?')
+
+
+def same_text(printed: str, shown: str) -> bool:
+    """Return True when two lines have the same words and numbers within one unit of the
+    shown number's last digit: a box-search bound near a rounding edge (-1.7435251 here,
+    -1.7435249 on another machine) prints either way at 6 digits."""
+    if NUMBER.sub('#', printed) != NUMBER.sub('#', shown):
+        return False
+    for p, q in zip(NUMBER.findall(printed), NUMBER.findall(shown), strict=True):
+        mantissa = q.split('e')[0]
+        unit = 10.0 ** -len(mantissa.split('.')[1]) * (10.0 ** int(q.split('e')[1])
+                                                      if 'e' in q else 1.0)
+        if abs(float(p) - float(q)) > unit * 1.0000001:
+            return False
+    return True
