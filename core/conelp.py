@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -39,7 +39,8 @@ from .names import Status
 from .sdp import SDP, SolveOutcome
 from .subspace import FEASIBILITY_TOL
 
-__all__ = ['solve_structured', 'relative_excess', 'cvxopt_status', 'STRUCTURED']
+__all__ = ['solve_structured', 'relative_excess', 'checked_on_whole_lmi', 'cvxopt_status',
+           'STRUCTURED']
 
 FloatArray = NDArray[np.float64]
 
@@ -254,15 +255,8 @@ def solve_structured(sdp: SDP, time_limit: float = 600.0) -> SolveOutcome:
         z = tuple(cscale * _lower_symmetric(np.array(Z)) for Z in blocks.unpack(r['z']))
     obj = float(r.get('primal objective') or math.nan) * cscale
     info = {**stats, 'relative_gap': float(r.get('relative gap') or math.nan)}
-    detail = f'{STRUCTURED}: {raw}'
-    if status is Status.OPTIMAL and x is not None:
-        # The answer must hold on the whole LMI, not only to cvxopt's residuals.
-        excess = relative_excess([g.value(x) for g in blocks.groups])
-        info['max_eig_relative'] = excess
-        if excess > FEASIBILITY_TOL:
-            status = Status.INACCURATE
-            detail += (f', but a block has λ_max/||M|| = {excess:.1e} > {FEASIBILITY_TOL:g} '
-                       'at the returned point')
+    status, detail = checked_on_whole_lmi(status, x, blocks.groups, info,
+                                          f'{STRUCTURED}: {raw}')
     return SolveOutcome(status, x, 'cvxopt', detail, int(r.get('iterations', 0)), elapsed,
                         objective=obj, info=info, z=z)
 
@@ -314,6 +308,24 @@ def cvxopt_status(r: dict[str, Any]) -> tuple[Status, FloatArray | None]:
             x is not None and not np.all(np.isfinite(x))):
         x = None
     return status, x
+
+
+def checked_on_whole_lmi(status: Status, x: FloatArray | None, groups: Sequence[Any],
+                         info: dict[str, float], detail: str) -> tuple[Status, str]:
+    """Return the status and detail of an answer once checked on the whole LMI.
+
+    An optimal answer must hold on every block of ``groups`` at ``x``, not only to the
+    solver's residuals: λ_max/||M|| <= ``FEASIBILITY_TOL`` (recorded in ``info`` as
+    ``max_eig_relative``), else it is inaccurate and the detail says why.
+    """
+    if status is not Status.OPTIMAL or x is None:
+        return status, detail
+    excess = relative_excess([g.value(x) for g in groups])
+    info['max_eig_relative'] = excess
+    if excess > FEASIBILITY_TOL:
+        return Status.INACCURATE, (f'{detail}, but a block has λ_max/||M|| = {excess:.1e} > '
+                                   f'{FEASIBILITY_TOL:g} at the returned point')
+    return status, detail
 
 
 def relative_excess(values: list[FloatArray]) -> float:

@@ -20,14 +20,21 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from .conelp import cvxopt_status, solve_structured
+from .conelp import checked_on_whole_lmi, cvxopt_status, solve_structured
 from .errors import DesignError
 from .names import Status
 from .sdp import LMI_BYTES, SDP, SolveOutcome, smat
-from .subspace import large_group, many_blocks, solve_on_points, solve_on_subspace
+from .subspace import (
+    ROUNDS,
+    large_group,
+    many_blocks,
+    solve_on_points,
+    solve_on_subspace,
+)
 
 __all__ = ['SOLVERS', 'CVXPY_PREFIX', 'solve_sdp', 'check_solver', 'cvxpy_solvers',
-           'CHORDAL_MIN_SIZE', 'CVXPY_OPTIONS', 'STRUCTURED_MIN_VARIABLES', 'structured']
+           'CHORDAL_MIN_SIZE', 'CVXPY_OPTIONS', 'STRUCTURED_MIN_VARIABLES', 'SHORT_BLOCK',
+           'SHORT_ROUNDS', 'structured']
 
 #: The backends, by name.
 SOLVERS = ('clarabel', 'cvxopt')
@@ -43,6 +50,16 @@ CHORDAL_MIN_SIZE = 24
 #: the split ones; the F-16 programs (40) stay with Clarabel, which solves the held
 #: F-16 in one active-subspace round.
 STRUCTURED_MIN_VARIABLES = 41
+#: Blocks of at most SHORT_BLOCK rows (in programs below that crossover) get
+#: SHORT_ROUNDS active-subspace rounds in the chain, then dense cvxopt on the whole
+#: block. Measured (auto before, subspace rounds against dense cvxopt whole; design
+#: seconds): blocks of 30-60 (n = 5, p = 2, orders 2-3 and held; the 4-state,
+#: 3-parameter model at order 2) 0.22-0.48 s against 0.13-0.31 s, where the rounds
+#: built subspaces of 16-21 directions in 17-26 rounds; blocks of 80-224 (that model at
+#: orders 3-4 and 5 parameters; n = 5, p = 3, order 3) 0.16-0.47 s against 0.32-1.7 s.
+#: The held F-16 (blocks 60 and 110) ends in 1-2 rounds, unaffected.
+SHORT_BLOCK = 64
+SHORT_ROUNDS = 3
 
 
 def structured(sdp: SDP) -> bool:
@@ -165,9 +182,10 @@ def _solve_cvxopt(sdp: SDP, time_limit: float) -> SolveOutcome:
     raw = r['status']
     status, x = cvxopt_status(r)
     obj = float(r.get('primal objective') or math.nan) * cscale
-    return SolveOutcome(status, x, 'cvxopt', f'cvxopt: {raw}', int(r.get('iterations', 0)),
-                        elapsed, objective=obj,
-                        info={'relative_gap': float(r.get('relative gap') or math.nan)},
+    info = {'relative_gap': float(r.get('relative gap') or math.nan)}
+    status, detail = checked_on_whole_lmi(status, x, sdp.groups, info, f'cvxopt: {raw}')
+    return SolveOutcome(status, x, 'cvxopt', detail, int(r.get('iterations', 0)),
+                        elapsed, objective=obj, info=info,
                         z=_cvxopt_duals(sdp, r.get('zs'), cscale) if x is not None else None)
 
 
@@ -258,9 +276,17 @@ def solve_sdp(sdp: SDP, solver: str = 'clarabel', time_limit: float = 600.0,
     relax = [lambda p: _solve_clarabel(p, left(), relaxation=True)]
     if polish:
         relax.append(lambda p: _solve_cvxopt(p, left()))
-    out = solve_on_subspace(sdp, relax, index)
+    # In the chain (polish), a small block whose subspace does not end within
+    # SHORT_ROUNDS goes to dense cvxopt whole: a genuinely coupled one (a multi-parameter
+    # total-degree basis) takes 17-26 rounds to subspaces of half its size.
+    short = polish and not structured(sdp) and sdp.groups[index].size <= SHORT_BLOCK
+    out = solve_on_subspace(sdp, relax, index, rounds=SHORT_ROUNDS if short else ROUNDS)
     if out is not None:
         return replace(out, z=None)  # the duals of the relaxation, not of the full block
+    if short:
+        full = _solve_cvxopt(sdp, left())
+        return replace(full, detail=(f'{full.detail} (on the full block: the active subspace '
+                                     f'did not end in {SHORT_ROUNDS} rounds)'))
     full = backend(sdp, left())
     return replace(full, detail=f'{full.detail} (the active-subspace rounds did not end)')
 

@@ -90,8 +90,8 @@ def _top(M: FloatArray, q: int) -> tuple[FloatArray, FloatArray, float]:
     return w[::-1], V[:, ::-1], max(abs(low), abs(float(w[-1])), 1e-300)
 
 
-def solve_on_subspace(sdp: SDP, solvers: Sequence[Callable[[SDP], SolveOutcome]], index: int
-                      ) -> SolveOutcome | None:
+def solve_on_subspace(sdp: SDP, solvers: Sequence[Callable[[SDP], SolveOutcome]], index: int,
+                      rounds: int = ROUNDS) -> SolveOutcome | None:
     """Solve ``sdp`` with its block ``index`` imposed on an active subspace.
 
     Parameters
@@ -103,6 +103,8 @@ def solve_on_subspace(sdp: SDP, solvers: Sequence[Callable[[SDP], SolveOutcome]]
         the one before does not solve it (Clarabel, then cvxopt, in the chain).
     index
         The large block (see :func:`large_group`).
+    rounds
+        Rounds at most.
 
     Returns
     -------
@@ -119,7 +121,7 @@ def solve_on_subspace(sdp: SDP, solvers: Sequence[Callable[[SDP], SolveOutcome]]
     total = 0.0
     misses = 0
     answered: dict[str, int] = {}
-    for rounds in range(1, ROUNDS + 1):
+    for done in range(1, rounds + 1):
         groups = list(sdp.groups)
         groups[index] = g.compressed(U)
         relaxation = replace(sdp, groups=tuple(groups))
@@ -139,11 +141,11 @@ def solve_on_subspace(sdp: SDP, solvers: Sequence[Callable[[SDP], SolveOutcome]]
         if feasible and out.status is Status.OPTIMAL:
             return replace(out, solve_time_s=total, iterations=out.iterations,
                            z=_lifted(out.z, index, lambda Z, U=U: U @ Z @ U.T),
-                           info={**out.info, 'rounds': float(rounds),
+                           info={**out.info, 'rounds': float(done),
                                  'subspace': float(U.shape[1]),
                                  'max_eig_relative': float(w[0] / norm)},
                            detail=(f'{out.detail} on an active subspace of {U.shape[1]} of {k} '
-                                   f'directions, {rounds} rounds'
+                                   f'directions, {done} rounds'
                                    f'{_by(answered)}; the full block has '
                                    f'λ_max/||M|| = {w[0] / norm:.1e}'))
         # Keep what is nearly active, add the most violated (or, when the check

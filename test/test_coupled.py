@@ -40,7 +40,9 @@ def test_trace_y_matches_an_independent_dense_formulation(nonaffine, order):
     ref = theorem3_dense(A, B, Q, R, 3, order, points=order + (40 if nonaffine else 2),
                          abstol=1e-8, reltol=1e-8, feastol=1e-8)
     r = synthesize(coupled_model(nonaffine, 3), 'pc', order=order, **FAST)
-    assert r.ok and r.formulation == 'coupled' and r.solver == 'clarabel'
+    # Clarabel on an active subspace, or cvxopt on the full block when the subspace
+    # does not end within SHORT_ROUNDS (core/solvers.py): the value is what is tested.
+    assert r.ok and r.formulation == 'coupled' and r.solver in ('clarabel', 'cvxopt')
     a, b, N = ref['Abar'][None], ref['Bbar'][None], ref['terms']
     upper = dual_upper_bound([ref['form']], [ref['Z']], 4, 1, feasible_radius(a, b, Q, R, N))
     lower, shrink = feasible_lower_bound(a, b, Q, R, r.Y, r.W, N)

@@ -40,7 +40,13 @@ from pc_robust_ros.core.factored import (
 from pc_robust_ros.core.names import Method, Objective, Status
 from pc_robust_ros.core.problem import pose
 from pc_robust_ros.core.scaling import scalings
-from pc_robust_ros.core.solvers import STRUCTURED_MIN_VARIABLES, solve_sdp, structured
+from pc_robust_ros.core.solvers import (
+    SHORT_BLOCK,
+    SHORT_ROUNDS,
+    STRUCTURED_MIN_VARIABLES,
+    solve_sdp,
+    structured,
+)
 from pc_robust_ros.core.subspace import FEASIBILITY_TOL
 from pc_robust_ros.core.theorems import theorem3_program
 from pc_robust_ros.core.verify import verify_gain
@@ -115,6 +121,25 @@ def test_factored_blocks_equal_their_dense_coefficients():
     assert np.abs(dense.F - F[[0, 2]]).max() <= 1e-14
 
 
+def _assert_bracketed(r, A0, As, B, tol):
+    """The dense LMI of a two-parameter, order-2 design (independent, test/dense_reference.py)
+    bounds tr Y* from above by its multiplier and from below by the package's (Y, W),
+    verified feasible there; the package's tr Y is within 1e-6 of a bracket narrower
+    than 1e-6. ``tol``: the reference's CVXOPT tolerances."""
+    n, m = B.shape
+
+    def A(x):
+        return A0 + sum(xi * Ai for xi, Ai in zip(x, As, strict=True))
+    Q, R = np.eye(n), np.eye(m)
+    ref = theorem3_dense(A, B, Q, R, 2, 2, points=4, abstol=tol, reltol=tol, feastol=tol)
+    a, b, N = ref['Abar'][None], ref['Bbar'][None], ref['terms']
+    upper = dual_upper_bound([ref['form']], [ref['Z']], n, m, feasible_radius(a, b, Q, R, N))
+    lower, shrink = feasible_lower_bound(a, b, Q, R, r.Y, r.W, N)
+    assert shrink >= 1 - 1e-6
+    assert lower <= upper and abs(r.trace_y - upper) <= 1e-6 * abs(upper)
+    assert upper - lower <= 1e-6 * abs(upper), (lower, upper, ref['status'])
+
+
 def test_coupled_design_of_8_states_is_certified_by_the_dense_lmi():
     """Two parameters, total degree 2 (6 terms, a coupled block of 48, 88 variables):
     cvxopt on the factors; the dense LMI's multiplier bounds tr Y* from above, the
@@ -125,16 +150,32 @@ def test_coupled_design_of_8_states_is_certified_by_the_dense_lmi():
     assert r.ok and r.formulation == 'coupled' and r.n_variables >= STRUCTURED_MIN_VARIABLES
     assert r.solver == 'cvxopt' and STRUCTURED_DETAIL in r.verification.solver_log[-1]
 
-    def A(x):
-        return A0 + sum(xi * Ai for xi, Ai in zip(x, As, strict=True))
-    Q, R = np.eye(8), np.eye(2)
-    ref = theorem3_dense(A, B, Q, R, 2, 2, points=4, abstol=1e-9, reltol=1e-9, feastol=1e-9)
-    a, b, N = ref['Abar'][None], ref['Bbar'][None], ref['terms']
-    upper = dual_upper_bound([ref['form']], [ref['Z']], 8, 2, feasible_radius(a, b, Q, R, N))
-    lower, shrink = feasible_lower_bound(a, b, Q, R, r.Y, r.W, N)
-    assert shrink >= 1 - 1e-6
-    assert lower <= upper and abs(r.trace_y - upper) <= 1e-6 * abs(upper)
-    assert upper - lower <= 1e-6 * abs(upper), (lower, upper, ref['status'])
+    _assert_bracketed(r, A0, As, B, 1e-9)
+
+
+def test_a_small_coupled_block_goes_to_cvxopt_whole_after_a_few_subspace_rounds():
+    """Five states, two parameters, total degree 2 (a coupled block of 30, 35 variables):
+    below the structured crossover, the active subspace does not end within SHORT_ROUNDS
+    and dense cvxopt answers on the whole block, checked there; the dense LMI's multiplier
+    and the package's (Y, W) bracket tr Y* within 1e-6."""
+    A0, As, B = robot(5, 2, seed=0)
+    model = robot_model(5, 2, seed=0)
+    r = synthesize(model, 'pc', order=2, **FAST)
+    assert r.ok and r.formulation == 'coupled' and r.n_variables < STRUCTURED_MIN_VARIABLES
+    assert r.blocks.sizes == (5 * 6,) and r.blocks.sizes[0] <= SHORT_BLOCK
+    assert r.solver == 'cvxopt' and r.verification.solver_log[-1].endswith(
+        f'[cvxopt: optimal (on the full block: the active subspace did not end in '
+        f'{SHORT_ROUNDS} rounds)]')
+
+    # (the reference's own CVXOPT run fails at 1e-9 on this model, and ends at 1e-8)
+    _assert_bracketed(r, A0, As, B, 1e-8)
+    # The dense path checks the whole LMI at its answer, as the factored one does.
+    problem = pose(model, Method.PC, order=2)
+    sdp = theorem3_program(model, problem, scalings(model, Objective.TRACE_Y)[0],
+                           Objective.TRACE_Y, 0.0).sdp
+    assert not structured(sdp)
+    out = solve_sdp(sdp, 'cvxopt')
+    assert out.ok and out.info['max_eig_relative'] <= FEASIBILITY_TOL
 
 
 def test_the_answer_holds_on_the_whole_lmi():
