@@ -16,6 +16,10 @@ RSS is its own:
 - ``mc``: the same with ``method='mc', samples=200, seed=0``; its whole call is
   ``mc_lqr(model)``, which also counts the scenario support constraints (one re-solve
   per active hull vertex, within the same budget; ``support``);
+- ``pc_tensor`` (affine members with p >= 2, information): PC of the same order with the
+  tensor-product basis, whose LMI splits exactly at the tensor Gauss nodes, so that only
+  the 2^p corners of their box are imposed; a less tight design than the total-degree
+  one (tr Y and certified mass say by how much);
 - ``plain``: ``plain_lmi.py``, the paper's dense LMI of size N(2n + m), one numpy
   column per scalar of Y and W, to ``cvxopt.solvers.sdp``: ``total_s`` = building Ā
   and the columns + the solve. Not run where its dense data would exceed the 2 GiB
@@ -86,12 +90,17 @@ def terms(p, order):
 
 
 def design(method, n, p, order, kind):
-    """One member's design and whole call, in this process."""
+    """One member's design and whole call, in this process.
+
+    ``method`` ``'pc_tensor'`` is PC with the tensor-product basis of the same order.
+    """
     from pc_robust_ros.core import mc_lqr, pc_lqr, synthesize
     warm = scale_family.model(3, 1)
     synthesize(warm, 'pc', order=1, verify=False, worst_case_reference=False)
     mdl = scale_family.model(n, p, kind)
     args = dict(order=order, samples=200, seed=0)
+    if method == 'pc_tensor':
+        method, args['truncation'] = 'pc', 'tensor'
     times, cores, r = [], [], None
     for _ in range(3):
         t0 = time.perf_counter()
@@ -102,7 +111,8 @@ def design(method, n, p, order, kind):
         if times[0] >= 5.0:
             break
     t0 = time.perf_counter()
-    full = pc_lqr(mdl, order=order) if method == 'pc' else mc_lqr(mdl, samples=200, seed=0)
+    full = (pc_lqr(mdl, order=order, truncation=args.get('truncation', 'total'))
+            if method == 'pc' else mc_lqr(mdl, samples=200, seed=0))
     whole = time.perf_counter() - t0
     sc = full.scenario
     log = r.verification.solver_log or ()
@@ -117,7 +127,8 @@ def design(method, n, p, order, kind):
             'support': ({k: getattr(sc, k) for k in ('support_constraints', 'support_candidates',
                                                      'a_posteriori')} if sc else None),
             'blocks': [r.blocks.count, max(r.blocks.sizes or [0])],
-            'variables': r.n_variables, 'peak_rss_mb': rss_mb()}
+            'variables': r.n_variables, 'certified_mass': r.certified_mass,
+            'peak_rss_mb': rss_mb()}
 
 
 def plain(n, p, order, kind):
@@ -213,6 +224,14 @@ def main():
         mc = in_child('design', 'mc', n, p, order, kind)
         base = plain_case(n, p, order, kind)
         row = dict(bench='scale', **case, pc=pc, mc=mc, plain=base)
+        if p >= 2 and kind == 'affine':
+            # The tensor-product basis of the same order: its LMI splits at the tensor
+            # Gauss nodes, and only the 2^p corners of their box are imposed (information;
+            # the family's design is the total-degree one).
+            row['pc_tensor'] = tensor = in_child('design', 'pc_tensor', n, p, order, kind)
+            if tensor.get('design_s') and mc.get('design_s'):
+                row['pc_tensor_over_mc'] = tensor['design_s'] / mc['design_s']
+                row['pc_tensor_over_mc_whole'] = tensor['whole_s'] / mc['whole_s']
         if pc.get('design_s') and base.get('total_s'):
             # The baseline builds its LMI and solves it; PC's like-for-like is its pose and
             # solve (and certificate check), without the certified region it adds.
@@ -284,8 +303,16 @@ def main():
         'f16_discrete10_design_within_0.5s': {
             'holds': f16.get('discrete10_design_s', math.inf) <= 0.5},
     }
+    tensor_rows = [r for r in rows if 'pc_tensor_over_mc' in r]
+    information = {
+        'pc_tensor_basis_faster_than_mc_p>=2_affine_design': holds(
+            tensor_rows, lambda r: r['pc_tensor_over_mc'] < 1.0),
+        'pc_tensor_basis_faster_than_mc_p>=2_affine_whole_call': holds(
+            tensor_rows, lambda r: r['pc_tensor_over_mc_whole'] < 1.0),
+    }
     emit(bench='scale_summary', targets=targets,
-         all_hold=all(t['holds'] for t in targets.values()), **SETUP)
+         all_hold=all(t['holds'] for t in targets.values()),
+         information=information, **SETUP)
 
 
 if __name__ == '__main__':
