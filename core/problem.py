@@ -126,6 +126,11 @@ def _pose_pc(model: UncertainModel, order: int, truncation: Truncation, samples:
                f'exact split into {gal.terms} node blocks' if commuting else
                f'the Galerkin matrices do not commute (|[T_i, T_j]| = '
                f'{gal.commutator:.2g}): coupled LMI')
+        if not commuting and model.affine and truncation is Truncation.TOTAL:
+            # docs/numerics.md §11: the tensor basis of the same order splits, is faster
+            # than a coupled block, and gives a more conservative design.
+            why += ("; truncation 'tensor' would split it at the tensor Gauss nodes "
+                    '(faster, more conservative)')
         info['choice'] = f'auto: {why}'
     elif formulation is Formulation.SPLIT and not commuting:
         raise DesignError(f"formulation 'split' is exact only when the Galerkin matrices "

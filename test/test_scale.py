@@ -23,6 +23,7 @@ from discrete_reference import (
     dense_discrete_theorem3,
     zoh_galerkin,
 )
+from models import coupled_model
 
 from pc_robust_ros.core import SynthesisError, UncertainModel, synthesize
 from pc_robust_ros.core import budget as budget_mod
@@ -176,6 +177,24 @@ def test_a_small_coupled_block_goes_to_cvxopt_whole_after_a_few_subspace_rounds(
     assert not structured(sdp)
     out = solve_sdp(sdp, 'cvxopt')
     assert out.ok and out.info['max_eig_relative'] <= FEASIBILITY_TOL
+
+
+def test_an_affine_total_degree_design_names_the_tensor_basis_and_that_holds():
+    """The coupled choice of an affine model says that the tensor basis splits: it does,
+    into the 2^p corners of the tensor Gauss nodes' box, with a smaller tr Y (a more
+    conservative design, docs/numerics.md §11); a non-affine model's choice does not."""
+    model = robot_model(5, 2, seed=0)
+    r = synthesize(model, 'pc', order=2, **FAST)
+    assert r.formulation == 'coupled' and r.blocks.choice.endswith(
+        "coupled LMI; truncation 'tensor' would split it at the tensor Gauss nodes "
+        '(faster, more conservative)')
+    t = synthesize(model, 'pc', order=2, truncation='tensor', **FAST)
+    assert t.ok and t.formulation == 'split' and t.blocks.count == 4
+    nodes = np.sqrt(3 / 5)  # the 3-point Gauss-Legendre nodes are 0 and ±sqrt(3/5)
+    assert np.allclose(np.abs(t.certified_region.bounds), nodes, rtol=1e-12)
+    assert t.trace_y < r.trace_y
+    curved = synthesize(coupled_model(True, 3), 'pc', order=2, **FAST)
+    assert curved.formulation == 'coupled' and curved.blocks.choice.endswith(': coupled LMI')
 
 
 def test_the_answer_holds_on_the_whole_lmi():
