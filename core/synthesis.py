@@ -57,6 +57,7 @@ from .solvers import check_solver
 from .theorems import Solved, decay_gain, max_decay_gain, optimal_gain
 from .verify import (
     VerificationSet,
+    certified_support_box,
     decay_rates,
     sampled_certificate,
     verification_set,
@@ -119,7 +120,9 @@ def _region(model: UncertainModel, problem: Problem, P: FloatArray, K: FloatArra
             alpha: float) -> tuple[dict[str, Any], float | None]:
     """Return the certified region and mass: by a hull argument, or on a seeded sample.
 
-    For non-affine dependence the LMI is affine in the coefficients g(Δ), not in Δ:
+    A coupled design of an affine model certifies the whole support box when its
+    certificate holds at the box's vertices (:func:`certified_support_box`). For
+    non-affine dependence the LMI is affine in the coefficients g(Δ), not in Δ:
     a hull of points in g-space covers the curved set {g(Δ)} only where it bulges
     (its mass is near 0 for convex g such as exp or squares), and a coupled PC
     design certifies the projected system only. What such a design certifies is
@@ -129,6 +132,11 @@ def _region(model: UncertainModel, problem: Problem, P: FloatArray, K: FloatArra
         region, mass = region_of(model, problem)
         if region.get('kind') != 'nodes':
             return region, mass
+        # A coupled design of an affine model: its certificate is affine in Δ, so it
+        # holds on the whole support box where it holds at the box's vertices.
+        box = certified_support_box(model, P, K, alpha)
+        if box is not None:
+            return box, 1.0
         why = region['description']
     else:
         why = 'the dependence on Δ is not affine, so no hull of points covers a set of Δ'

@@ -26,6 +26,7 @@ from .pc import generate_expansion
 __all__ = ['VerificationSet', 'verification_points', 'verification_set', 'max_real_eig',
            'lyapunov_solutions', 'stein_solutions', 'decay_rates', 'stability_measure',
            'expected_cost', 'verify_gain', 'SampledCertificate', 'sampled_certificate',
+           'certified_support_box', 'certificate_lmi',
            'clopper_pearson_lower', 'GRID_POINTS', 'SAMPLE_POINTS', 'SAMPLE_SEED',
            'CERTIFICATE_SAMPLES', 'CERTIFICATE_SEED', 'CONFIDENCE', 'cost_lmi_max']
 
@@ -335,11 +336,7 @@ class SampledCertificate:
     @property
     def lmi(self) -> str:
         """Return the inequality checked, in words."""
-        if self.cost:
-            return ('A_cl^T P A_cl - exp(-alpha T) P + Q + K^T R K ⪯ 0' if self.discrete else
-                    'A_cl^T P + P A_cl + alpha P + Q + K^T R K ⪯ 0')
-        return ('A_cl^T P A_cl ⪯ exp(-alpha T) P' if self.discrete else
-                'A_cl^T P + P A_cl + alpha P ⪯ 0')
+        return certificate_lmi(self.discrete, self.cost)
 
     def region(self, why: str) -> dict[str, Any]:
         """Return the certified region's description (see ``SynthesisResult``)."""
@@ -371,6 +368,39 @@ def cost_lmi_max(model: UncertainModel, P: FloatArray, K: FloatArray, alpha: flo
         M = Acl.transpose(0, 2, 1) @ P + P @ Acl + alpha * P + QK
     return np.linalg.eigvalsh(0.5 * (M + M.transpose(0, 2, 1))).max(axis=1) / \
         float(np.linalg.norm(P, 2))
+
+
+def certificate_lmi(discrete: bool, cost: bool = False) -> str:
+    """Return the inequality a certificate P of a gain K satisfies at a plant, in words."""
+    if cost:
+        return ('A_cl^T P A_cl - exp(-alpha T) P + Q + K^T R K ⪯ 0' if discrete else
+                'A_cl^T P + P A_cl + alpha P + Q + K^T R K ⪯ 0')
+    return ('A_cl^T P A_cl ⪯ exp(-alpha T) P' if discrete else
+            'A_cl^T P + P A_cl + alpha P ⪯ 0')
+
+
+def certified_support_box(model: UncertainModel, P: FloatArray, K: FloatArray, alpha: float
+                          ) -> dict[str, Any] | None:
+    """Return the whole support box as the certified region when its vertices prove it.
+
+    For A(Δ) and B(Δ) affine in Δ the closed loop A_cl(Δ) is affine in Δ, and so is the
+    certificate's inequality: ``A_cl^T P + P A_cl + alpha P ⪯ 0`` directly, and in
+    discrete time ``A_cl^T P A_cl ⪯ exp(-alpha T) P`` in its Schur form
+    ``[[exp(-alpha T) P, A_cl^T P], [P A_cl, P]] ⪰ 0``. Where it holds at the 2^d
+    vertices of a bounded support (to the tolerance of :func:`sampled_certificate`), it
+    holds on the whole box, exactly: mass 1. None when the model is not affine, the
+    support is unbounded or of more than ``MAX_CORNER_DIM`` parameters, or a vertex fails.
+    """
+    corners = _box_corners(model) if model.affine else None
+    if corners is None:
+        return None
+    rate = decay_rates(P, model.closed_loop(K, corners), model.sample_time)
+    if not np.all(rate >= alpha - 1e-9 * max(1.0, alpha)):
+        return None
+    return {'kind': 'box', 'bounds': [list(p.density.support) for p in model.parameters],
+            'description': (f'the whole support box: {certificate_lmi(model.discrete)} holds '
+                            f'at its {len(corners)} vertices, and is affine in Δ'),
+            'mass_method': 'exact'}
 
 
 def sampled_certificate(model: UncertainModel, P: FloatArray, K: FloatArray, alpha: float,

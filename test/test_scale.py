@@ -9,6 +9,7 @@ time limits, exactly.
 
 import contextlib
 import io
+import itertools
 import re
 
 import cvxpy as cp
@@ -195,6 +196,51 @@ def test_an_affine_total_degree_design_names_the_tensor_basis_and_that_holds():
     assert t.trace_y < r.trace_y
     curved = synthesize(coupled_model(True, 3), 'pc', order=2, **FAST)
     assert curved.formulation == 'coupled' and curved.blocks.choice.endswith(': coupled LMI')
+
+
+def _corner_excess(model, r):
+    """λ_max(A_clᵀP + PA_cl) / ||P|| at each corner of the support box, computed here."""
+    corners = np.array(list(itertools.product(*[p.density.support
+                                                 for p in model.parameters])))
+    A, B = model.matrices(corners)
+    Acl = A + B @ r.K
+    M = Acl.transpose(0, 2, 1) @ r.P + r.P @ Acl
+    return np.linalg.eigvalsh(M).max(axis=1) / np.linalg.norm(r.P, 2)
+
+
+def test_a_coupled_affine_design_certifies_the_box_its_vertices_prove():
+    """The certificate of an affine model is affine in Δ: where it holds at the 2^p
+    vertices of the support, it holds on the whole box (mass 1, exact); checked here at
+    the vertices and, as convexity says, at 2000 seeded points inside."""
+    model = robot_model(5, 2, seed=0)
+    r = synthesize(model, 'pc', order=2, **FAST)
+    assert r.formulation == 'coupled' and r.certified_mass == 1.0
+    region = r.certified_region
+    assert (region.kind, region.mass_method, region.bounds) == (
+        'box', 'exact', ((-1.0, 1.0), (-1.0, 1.0)))
+    assert region.description == ('the whole support box: A_cl^T P + P A_cl + alpha P ⪯ 0 '
+                                  'holds at its 4 vertices, and is affine in Δ')
+    assert np.all(_corner_excess(model, r) <= 1e-9)
+    inside = np.random.default_rng(3).uniform(-1, 1, size=(2000, 2))
+    A, B = model.matrices(inside)
+    Acl = A + B @ r.K
+    assert np.linalg.eigvalsh(Acl.transpose(0, 2, 1) @ r.P + r.P @ Acl).max() <= 0
+
+
+def test_where_a_vertex_fails_the_region_is_measured_on_a_sample():
+    """A wider model (||A_i|| = 0.6): a vertex of the support violates the certificate, so
+    the region is the seeded sample's, as for a non-affine model."""
+    rng = np.random.default_rng(0)
+    A0 = rng.normal(size=(4, 4)) / 2
+    A0 -= (np.linalg.eigvals(A0).real.max() + 0.3) * np.eye(4)
+    As = [0.6 * a / np.linalg.norm(a, 2) for a in rng.normal(size=(2, 4, 4))]
+    model = UncertainModel.from_arrays([A0, *As], [rng.normal(size=(4, 1))], np.eye(4),
+                                       np.eye(1), ['uniform(-1, 1)'] * 2)
+    r = synthesize(model, 'pc', order=2, **FAST)
+    assert r.ok and r.formulation == 'coupled'
+    assert _corner_excess(model, r).max() > 1e-6
+    assert r.certified_region.kind == 'sample' and r.certified_region.samples == 20000
+    assert 0.9 < r.certified_mass < 1.0
 
 
 def test_the_answer_holds_on_the_whole_lmi():
