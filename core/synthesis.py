@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .budget import Budget, BudgetError
+from .chain import Attempt
 from .checks import check_decay_rate, check_order, check_samples
 from .errors import DesignError, SynthesisError
 from .galerkin import galerkin_closed_loop
@@ -428,37 +429,11 @@ def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: in
         return SynthesisResult.failure(att.status, '; '.join(notes + [reason]),
                                        scenario_epsilon=eps, **base)
 
-    sc = att.scaling
-    Yz, Wz = att.Yz, att.Wz
-    Y, W = sc.unscale(Yz, Wz)
-    Y = 0.5 * (Y + Y.T)
-    if att.singular_y(SINGULAR_Y) or np.linalg.eigvalsh(Y).min() <= 0:
-        w = np.linalg.eigvalsh(Yz)
-        return SynthesisResult.failure(
-            Status.FAILED, '; '.join(notes + [
-                f'the optimal Y is singular (eigenvalues of Y_z from {w[0]:.2g} to '
-                f'{w[-1]:.2g}): P = Y^-1 is unbounded, so there is no usable certificate',
-                *att.log]), scenario_epsilon=eps, **base)
-    P = np.linalg.inv(Y)
-    P = 0.5 * (P + P.T)
-    K = W @ P
-
-    # The decay rate that P itself certifies, on the blocks it was imposed on. It must
-    # meet the request (and be > 0, EMS stability), or the certificate is not one.
-    if problem.points is not None:
-        Ab, Bb = model.structure.matrices(problem.points.g)
-        cert_alpha = certified_alpha(P, Ab + Bb @ K, model.sample_time)
-    else:
-        gal = problem.gal
-        assert gal is not None
-        cert_alpha = certified_alpha(np.kron(np.eye(gal.terms), P),
-                                     galerkin_closed_loop(gal, K)[None], model.sample_time)
-    if not cert_alpha > max(alpha * (1 - 1e-6), 0.0):
-        return SynthesisResult.failure(
-            Status.FAILED, '; '.join(notes + [
-                f'the solution certifies decay rate {cert_alpha:.6g}, not the {alpha:g} asked '
-                'for: P = Y^-1 is too ill-conditioned to be a certificate', *att.log]),
-            scenario_epsilon=eps, **base)
+    gain = _gain(model, problem, att, alpha)
+    if isinstance(gain, str):
+        return SynthesisResult.failure(Status.FAILED, '; '.join(notes + [gain, *att.log]),
+                                       scenario_epsilon=eps, **base)
+    Y, W, P, K, cert_alpha = gain
     # The certified region is part of the design (as with verify=False); the checks
     # after it share the time budget of core/budget.py.
     region_: dict[str, Any]
@@ -470,6 +445,68 @@ def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: in
         region_ = {'kind': 'none', 'description': 'not computed (a reference design)'}
     budget = Budget(time.perf_counter() - started) if started is not None else \
         Budget.unlimited()
+    verification, scenario, gap = _checks(
+        model, problem, solved, Y, P, K, budget, verify=verify, theorem=theorem,
+        worst_case_reference=worst_case_reference, samples=samples,
+        scenario_beta=scenario_beta, zeta=zeta, resolve=resolve, no_support=no_support,
+        notes=notes)
+    if started is not None:
+        verification['design_time_s'] = budget.design_s
+        verification['certified_region_s'] = budget.start - region_started
+        verification['checks_time_s'] = time.perf_counter() - budget.start
+    reason = '; '.join(notes + ([f'after {"; ".join(att.log[:-1])}'] if len(att.log) > 1
+                                else []))
+    return SynthesisResult(
+        K=K, P=P, Y=Y, W=W, trace_y=float(np.trace(Y)), p_norm=float(np.linalg.norm(P, 2)),
+        alpha=cert_alpha, status=Status.OPTIMAL, reason=reason, verification=verification,
+        worst_case_gap=gap, certified_region=region_, certified_mass=mass,
+        scenario_epsilon=eps, scenario=scenario,
+        points=None if problem.points is None else problem.points.g, **base)
+
+
+def _gain(model: UncertainModel, problem: Problem, att: Attempt, alpha: float
+          ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float] | str:
+    """Return Y, W, P = Y^-1, K = W P and P's decay rate, or why P is no certificate.
+
+    The rate is the one P certifies on the blocks it was imposed on; it must meet the
+    request (and be > 0, EMS stability).
+    """
+    Y, W = att.scaling.unscale(att.Yz, att.Wz)
+    Y = 0.5 * (Y + Y.T)
+    if att.singular_y(SINGULAR_Y) or np.linalg.eigvalsh(Y).min() <= 0:
+        w = np.linalg.eigvalsh(att.Yz)
+        return (f'the optimal Y is singular (eigenvalues of Y_z from {w[0]:.2g} to '
+                f'{w[-1]:.2g}): P = Y^-1 is unbounded, so there is no usable certificate')
+    P = np.linalg.inv(Y)
+    P = 0.5 * (P + P.T)
+    K = W @ P
+    if problem.points is not None:
+        Ab, Bb = model.structure.matrices(problem.points.g)
+        cert_alpha = certified_alpha(P, Ab + Bb @ K, model.sample_time)
+    else:
+        gal = problem.gal
+        assert gal is not None
+        cert_alpha = certified_alpha(np.kron(np.eye(gal.terms), P),
+                                     galerkin_closed_loop(gal, K)[None], model.sample_time)
+    if not cert_alpha > max(alpha * (1 - 1e-6), 0.0):
+        return (f'the solution certifies decay rate {cert_alpha:.6g}, not the {alpha:g} asked '
+                'for: P = Y^-1 is too ill-conditioned to be a certificate')
+    return Y, W, P, K, cert_alpha
+
+
+def _checks(model: UncertainModel, problem: Problem, solved: Solved, Y: FloatArray,
+            P: FloatArray, K: FloatArray, budget: Budget, *, verify: bool, theorem: int,
+            worst_case_reference: bool, samples: int, scenario_beta: float, zeta: int,
+            resolve: Callable[[Problem, float], Solved] | None, no_support: str,
+            notes: list[str]) -> tuple[dict[str, Any], dict[str, Any] | None, float | None]:
+    """Return the verification of a design, its scenario bounds (MC) and its worst-case gap.
+
+    Verification on the model's set and the LMI there, the scenario support count and
+    the worst-case reference, within ``budget``; what it has no room for is named in
+    ``verification['skipped']``.
+    """
+    att, alpha, method = solved.attempt, solved.alpha, problem.method
+    sc = att.scaling
     skipped: dict[str, str] = {}
     verification: dict[str, Any] = {}
     if verify:
@@ -477,7 +514,8 @@ def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: in
         try:
             verification = verify_gain(model, K, vset, budget)
             skipped.update(verification.pop('skipped', {}))
-            lam, frac = _certificate_on_set(vset, sc, Yz, Wz, alpha, solved.lmi, budget)
+            lam, frac = _certificate_on_set(vset, sc, att.Yz, att.Wz, alpha, solved.lmi,
+                                            budget)
             verification['lmi_max_eig_on_set'] = lam
             verification['lmi_holds_fraction'] = frac
         except BudgetError as exc:
@@ -522,15 +560,4 @@ def finish(model: UncertainModel, problem: Problem, solved: Solved, *, order: in
                 verification['worst_case_reference'][len('skipped: '):]
     if skipped:
         verification['skipped'] = skipped
-    if started is not None:
-        verification['design_time_s'] = budget.design_s
-        verification['certified_region_s'] = budget.start - region_started
-        verification['checks_time_s'] = time.perf_counter() - budget.start
-    reason = '; '.join(notes + ([f'after {"; ".join(att.log[:-1])}'] if len(att.log) > 1
-                                else []))
-    return SynthesisResult(
-        K=K, P=P, Y=Y, W=W, trace_y=float(np.trace(Y)), p_norm=float(np.linalg.norm(P, 2)),
-        alpha=cert_alpha, status=Status.OPTIMAL, reason=reason, verification=verification,
-        worst_case_gap=gap, certified_region=region_, certified_mass=mass,
-        scenario_epsilon=eps, scenario=scenario,
-        points=None if problem.points is None else problem.points.g, **base)
+    return verification, scenario, gap
