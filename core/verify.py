@@ -26,7 +26,7 @@ from .pc import generate_expansion
 __all__ = ['VerificationSet', 'verification_points', 'verification_set', 'max_real_eig',
            'lyapunov_solutions', 'stein_solutions', 'decay_rates', 'stability_measure',
            'expected_cost', 'verify_gain', 'SampledCertificate', 'sampled_certificate',
-           'certified_support_box', 'certificate_lmi',
+           'certified_support_box', 'certificate_lmi', 'certifies',
            'clopper_pearson_lower', 'GRID_POINTS', 'SAMPLE_POINTS', 'SAMPLE_SEED',
            'CERTIFICATE_SAMPLES', 'CERTIFICATE_SEED', 'CONFIDENCE', 'cost_lmi_max']
 
@@ -379,6 +379,11 @@ def certificate_lmi(discrete: bool, cost: bool = False) -> str:
             'A_cl^T P + P A_cl + alpha P ⪯ 0')
 
 
+def certifies(rate: FloatArray, alpha: float) -> NDArray[np.bool_]:
+    """Return where a certified decay rate (:func:`decay_rates`) meets ``alpha``, to 1e-9."""
+    return rate >= alpha - 1e-9 * max(1.0, alpha)
+
+
 def certified_support_box(model: UncertainModel, P: FloatArray, K: FloatArray, alpha: float
                           ) -> dict[str, Any] | None:
     """Return the whole support box as the certified region when its vertices prove it.
@@ -387,7 +392,7 @@ def certified_support_box(model: UncertainModel, P: FloatArray, K: FloatArray, a
     certificate's inequality: ``A_cl^T P + P A_cl + alpha P ⪯ 0`` directly, and in
     discrete time ``A_cl^T P A_cl ⪯ exp(-alpha T) P`` in its Schur form
     ``[[exp(-alpha T) P, A_cl^T P], [P A_cl, P]] ⪰ 0``. Where it holds at the 2^d
-    vertices of a bounded support (to the tolerance of :func:`sampled_certificate`), it
+    vertices of a bounded support (to the tolerance of :func:`certifies`), it
     holds on the whole box, exactly: mass 1. None when the model is not affine, the
     support is unbounded or of more than ``MAX_CORNER_DIM`` parameters, or a vertex fails.
     """
@@ -395,7 +400,7 @@ def certified_support_box(model: UncertainModel, P: FloatArray, K: FloatArray, a
     if corners is None:
         return None
     rate = decay_rates(P, model.closed_loop(K, corners), model.sample_time)
-    if not np.all(rate >= alpha - 1e-9 * max(1.0, alpha)):
+    if not np.all(certifies(rate, alpha)):
         return None
     return {'kind': 'box', 'bounds': [list(p.density.support) for p in model.parameters],
             'description': (f'the whole support box: {certificate_lmi(model.discrete)} holds '
@@ -418,7 +423,6 @@ def sampled_certificate(model: UncertainModel, P: FloatArray, K: FloatArray, alp
     rng = np.random.default_rng(seed)
     delta = np.column_stack([p.density.sample(rng, samples) for p in model.parameters])
     n = model.n
-    tol = 1e-9 * max(1.0, alpha)
     holds = stable = 0
     step = chunk_size(4 * n * n)
     limit = 1.0 if model.discrete else 0.0
@@ -428,7 +432,7 @@ def sampled_certificate(model: UncertainModel, P: FloatArray, K: FloatArray, alp
         if cost:
             holds += int(np.sum(cost_lmi_max(model, P, K, alpha, Acl) <= 1e-9))
         else:
-            holds += int(np.sum(rate >= alpha - tol))
+            holds += int(np.sum(certifies(rate, alpha)))
         # A positive certified rate proves the plant stable; the others need eigenvalues.
         proved = rate > 0
         stable += int(proved.sum()) + int(np.sum(
