@@ -3,6 +3,7 @@
 import re
 import subprocess
 import sys
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
@@ -112,9 +113,7 @@ def same_text(printed: str, shown: str) -> bool:
     if NUMBER.sub('#', printed) != NUMBER.sub('#', shown):
         return False
     for p, q in zip(NUMBER.findall(printed), NUMBER.findall(shown), strict=True):
-        mantissa = q.split('e')[0]
-        unit = 10.0 ** -len(mantissa.split('.')[1]) * (10.0 ** int(q.split('e')[1])
-                                                      if 'e' in q else 1.0)
+        unit = 10.0 ** Decimal(q).as_tuple().exponent  # of the shown number's last digit
         if abs(float(p) - float(q)) > unit * 1.0000001:
             return False
     return True
